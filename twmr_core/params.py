@@ -1,0 +1,235 @@
+"""Parameters of the robot, the actuators and the controllers.
+
+Every parameter is a field of a frozen dataclass with the thesis's value (SPEC §1) or the project's
+documented default as its default. The jitted kernels take plain float arrays; the ``to_array``
+methods and the index constants below are the one place where the two layouts meet.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields, replace
+
+import numpy as np
+
+# --------------------------------------------------------------------------------------------
+# Array layouts seen by the kernels. Indices are module constants so that Numba folds them.
+# --------------------------------------------------------------------------------------------
+
+# Robot (plant and nominal model share the first five entries).
+P_M, P_I, P_D, P_R, P_L = 0, 1, 2, 3, 4
+P_SAT_ON, P_TAU_MAX = 5, 6
+P_MOTOR_ON, P_KM, P_KB, P_RA, P_LA, P_GEAR, P_VMAX, P_IMAX = 7, 8, 9, 10, 11, 12, 13, 14
+N_PLANT = 15
+
+# Controller options.
+C_ALPHA, C_GAMMA1, C_GAMMA2, C_DELTA, C_NFILT, C_DEN_EPS = 0, 1, 2, 3, 4, 5
+C_AW_MODE, C_AW_TT, C_PENALTY, C_MAX_STATE = 6, 7, 8, 9
+N_COPT = 10
+
+# Controller codes.
+SMC, AFSMC, KANAYAMA = 0, 1, 2
+CONTROLLERS = {"smc": SMC, "afsmc": AFSMC, "kanayama": KANAYAMA}
+
+# Anti-windup modes of the NPID integral.
+AW_NONE, AW_CLAMP, AW_BACKCALC = 0, 1, 2
+ANTI_WINDUP = {"none": AW_NONE, "clamp": AW_CLAMP, "backcalc": AW_BACKCALC}
+
+GENE_NAMES = {
+    "afsmc": ("lambda1", "lambda2", "lambda3", "k1", "k2",
+              "kp1", "ki1", "kd1", "kp2", "ki2", "kd2"),
+    "smc": ("lambda1", "lambda2", "lambda3", "q1", "q2",
+            "kp1", "ki1", "kd1", "kp2", "ki2", "kd2"),
+    "kanayama": ("kx", "ky", "ktheta", "kp1", "ki1", "kd1", "kp2", "ki2", "kd2"),
+}
+N_GAINS = 11  # the kernel's gain vector: 5 kinematic slots, then the 6 NPID gains
+
+# Thesis Tables 5.1 (SMC) and 5.2 (AFSMC).
+THESIS_GAINS = {
+    "smc": (1.5, 6.0, 1.0, 0.1, 0.3, 71.488, 0.044, 0.948, 99.807, 0.025, 0.18),
+    "afsmc": (1.5, 6.0, 1.0, 0.1, 0.3, 48.12, 1.598, 9.177, 96.315, 0.019, 1.137),
+}
+# Kanayama et al. (1990) has no thesis gains; these are a textbook-style start, not a tuned set.
+DEFAULT_GAINS = dict(THESIS_GAINS)
+DEFAULT_GAINS["kanayama"] = (1.0, 5.0, 2.0, 50.0, 1.0, 1.0, 50.0, 1.0, 1.0)
+
+# Table 4.1: (a, b, c) of the 7 triangles NB..PB, for sigma*_1 and sigma*_2.
+TABLE_4_1 = np.array(
+    [
+        [[-np.inf, -0.3, -0.2], [-0.3, -0.2, -0.1], [-0.2, -0.1, 0.0], [-0.1, 0.0, 0.1],
+         [0.0, 0.1, 0.2], [0.1, 0.2, 0.3], [0.2, 0.3, np.inf]],
+        [[-np.inf, -0.5, -0.33], [-0.5, -0.33, -0.16], [-0.33, -0.16, 0.0], [-0.16, 0.0, 0.16],
+         [0.0, 0.16, 0.33], [0.16, 0.33, 0.5], [0.33, 0.5, np.inf]],
+    ]
+)
+
+
+def _check_finite(obj, names, positive=(), nonneg=()):
+    for name in names:
+        val = getattr(obj, name)
+        if not math.isfinite(val):
+            raise ValueError(f"{type(obj).__name__}.{name} must be finite, got {val!r}")
+    for name in positive:
+        if getattr(obj, name) <= 0:
+            raise ValueError(f"{type(obj).__name__}.{name} must be > 0, got {getattr(obj, name)!r}")
+    for name in nonneg:
+        if getattr(obj, name) < 0:
+            raise ValueError(
+                f"{type(obj).__name__}.{name} must be >= 0, got {getattr(obj, name)!r}")
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    """Physical parameters of the robot (Table 3.1) and its optional actuator model.
+
+    The controller's nominal model uses only ``m, I, d, r, L``; the plant uses all of them.
+
+    Attributes
+    ----------
+    m : float — total mass [kg]
+    I : float — total inertia about the vertical axis [kg m^2]
+    d : float — offset of the centre of mass ahead of the wheel axis [m]
+    r : float — wheel radius [m]
+    L : float — half the distance between the wheels [m]
+    saturation : bool — clip each wheel torque to ``tau_max`` (off by default)
+    tau_max : float — wheel-torque limit [N m]
+    motor : bool — put the DC motor model between the torque command and the wheel (off)
+    k_m : float — motor torque constant [N m / A]
+    k_b : float — back-EMF constant [V s / rad]
+    R_a : float — armature resistance [ohm]
+    L_a : float — armature inductance [H]
+    gear : float — gear ratio, motor shaft speed / wheel speed [-]. The default
+        tau_max / (k_m I_a,max) = 22.75 makes the current limit and the torque limit agree.
+    V_max : float — supply-voltage limit [V]
+    I_max : float — armature-current limit [A]
+    """
+
+    m: float = 120.0
+    I: float = 15.0656
+    d: float = 0.10
+    r: float = 0.135
+    L: float = 0.33
+    saturation: bool = False
+    tau_max: float = 20.45
+    motor: bool = False
+    k_m: float = 0.2247
+    k_b: float = 0.02
+    R_a: float = 6.0
+    L_a: float = 0.01
+    gear: float = 20.45 / (0.2247 * 4.0)
+    V_max: float = 24.0
+    I_max: float = 4.0
+
+    def __post_init__(self):
+        num = [f.name for f in fields(self) if f.name not in ("saturation", "motor")]
+        _check_finite(self, num, positive=("m", "I", "r", "L", "tau_max", "k_m", "R_a", "L_a",
+                                           "gear", "V_max", "I_max"), nonneg=("k_b",))
+
+    def to_array(self) -> np.ndarray:
+        a = np.zeros(N_PLANT)
+        a[P_M], a[P_I], a[P_D], a[P_R], a[P_L] = self.m, self.I, self.d, self.r, self.L
+        a[P_SAT_ON], a[P_TAU_MAX] = float(self.saturation), self.tau_max
+        a[P_MOTOR_ON], a[P_KM], a[P_KB] = float(self.motor), self.k_m, self.k_b
+        a[P_RA], a[P_LA], a[P_GEAR] = self.R_a, self.L_a, self.gear
+        a[P_VMAX], a[P_IMAX] = self.V_max, self.I_max
+        return a
+
+    def replace(self, **changes) -> RobotParams:
+        return replace(self, **changes)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class ControllerOptions:
+    """Options of the control laws that are not GA genes (SPEC §5, §6, §7).
+
+    Attributes
+    ----------
+    alpha : float — SMC exponential reaching-law rate [-] (Appendix A4: 0.2)
+    gamma1, gamma2 : float — AFSMC adaptation rates of (4.36) [-]
+    delta : float — NPID width of the integral gain g(e) = exp(-e^2 / (2 delta^2)) [same unit as e]
+    n_filter : float — NPID derivative filter bandwidth N [1/s] (Simulink's default 100)
+    den_eps : float — guard on the singular denominator lambda2 x_e + lambda3 [m]
+    anti_windup : str — 'none', 'clamp' (conditional integration) or 'backcalc'
+    aw_tt : float — back-calculation tracking time constant [s]
+    penalty : float — ITAE given to a diverged run
+    max_state : float — a run whose |x|, |y|, |v| or |omega| exceeds this is diverged
+    membership : ndarray, shape (2, 7, 3) — Table 4.1 triangles (a, b, c) for sigma*_1, sigma*_2
+    """
+
+    alpha: float = 0.2
+    gamma1: float = 1.0
+    gamma2: float = 1.0
+    delta: float = 1.0
+    n_filter: float = 100.0
+    den_eps: float = 1e-6
+    anti_windup: str = "none"
+    aw_tt: float = 0.05
+    penalty: float = 1e12
+    max_state: float = 1e6
+    membership: np.ndarray = field(default_factory=lambda: TABLE_4_1.copy(), compare=False)
+
+    def __post_init__(self):
+        _check_finite(self, ("alpha", "gamma1", "gamma2", "delta", "n_filter", "den_eps",
+                             "aw_tt", "penalty", "max_state"),
+                      positive=("delta", "n_filter", "den_eps", "aw_tt", "penalty", "max_state"),
+                      nonneg=("gamma1", "gamma2"))
+        if self.anti_windup not in ANTI_WINDUP:
+            raise ValueError(f"ControllerOptions.anti_windup must be one of {sorted(ANTI_WINDUP)},"
+                             f" got {self.anti_windup!r}")
+        mf = np.asarray(self.membership, dtype=float)
+        if mf.shape != (2, 7, 3):
+            raise ValueError(f"ControllerOptions.membership must have shape (2, 7, 3), "
+                             f"got {mf.shape}")
+        object.__setattr__(self, "membership", mf)
+
+    def to_array(self) -> np.ndarray:
+        a = np.zeros(N_COPT)
+        a[C_ALPHA], a[C_GAMMA1], a[C_GAMMA2] = self.alpha, self.gamma1, self.gamma2
+        a[C_DELTA], a[C_NFILT], a[C_DEN_EPS] = self.delta, self.n_filter, self.den_eps
+        a[C_AW_MODE], a[C_AW_TT] = ANTI_WINDUP[self.anti_windup], self.aw_tt
+        a[C_PENALTY], a[C_MAX_STATE] = self.penalty, self.max_state
+        return a
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        d["membership"] = np.asarray(self.membership).tolist()
+        return d
+
+
+def controller_code(controller: str) -> int:
+    try:
+        return CONTROLLERS[controller]
+    except KeyError:
+        raise ValueError(f"unknown controller {controller!r}; choose one of "
+                         f"{', '.join(CONTROLLERS)}") from None
+
+
+def gains_to_kernel(controller: str, genes) -> np.ndarray:
+    """Map a controller's gene vector (or a matrix of them) to the kernel's 11-slot layout.
+
+    Parameters
+    ----------
+    controller : {'afsmc', 'smc', 'kanayama'}
+    genes : array_like, shape (n_genes,) or (n_individuals, n_genes)
+
+    Returns
+    -------
+    ndarray, shape (11,) or (n_individuals, 11)
+    """
+    controller_code(controller)
+    g = np.asarray(genes, dtype=float)
+    n_genes = len(GENE_NAMES[controller])
+    if g.shape[-1:] != (n_genes,) or g.ndim not in (1, 2):
+        raise ValueError(f"{controller} takes {n_genes} gains ({', '.join(GENE_NAMES[controller])})"
+                         f", got an array of shape {g.shape}")
+    if not np.all(np.isfinite(g)):
+        raise ValueError("gains must be finite numbers (got NaN or inf)")
+    if controller != "kanayama":
+        return np.ascontiguousarray(g)
+    out = np.zeros(g.shape[:-1] + (N_GAINS,))
+    out[..., :3] = g[..., :3]
+    out[..., 5:] = g[..., 3:]
+    return out
