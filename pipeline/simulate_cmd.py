@@ -1,0 +1,109 @@
+"""Run one closed-loop simulation and print its metrics as one JSON object.
+
+With --out, the time series is written to Parquet (columns t, x, y, theta, v, omega, x_ref,
+y_ref, theta_ref, e_x, e_y, e_theta, e_pos, v_c, omega_c, tau_r, tau_l; units: s, m, rad, m/s,
+rad/s, N m) with the run's parameters as JSON in the schema metadata.
+
+Without --gains the thesis's gains are used: Table 5.2 for afsmc, Table 5.1 for smc.
+
+example:
+  twmr simulate --controller afsmc --trajectory eight --q0 1 2 1.5708 --T 5 --out run.parquet
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+from twmr_core import GENE_NAMES, PUBLIC_COLUMNS, RobotParams, Scenario, simulate
+from twmr_core.params import CONTROLLERS, DEFAULT_GAINS, ControllerOptions
+from twmr_core.references import TRAJECTORIES
+
+from .cli import UserError
+from .storage import provenance, write_table
+
+
+def add_arguments(p):
+    p.add_argument("--controller", default="afsmc", choices=list(CONTROLLERS),
+                   help="kinematic controller (default: afsmc)")
+    p.add_argument("--trajectory", default="eight", choices=list(TRAJECTORIES),
+                   help="reference path (default: eight)")
+    p.add_argument("--q0", nargs=3, type=float, metavar=("X", "Y", "THETA"),
+                   default=[1.0, 2.0, math.pi / 2],
+                   help="initial pose x [m] y [m] theta [rad] (default: 1 2 pi/2)")
+    p.add_argument("--T", type=float, default=5.0, help="horizon [s] (default: 5)")
+    p.add_argument("--dt", type=float, default=1e-3, help="sample time [s] (default: 0.001)")
+    p.add_argument("--gains", nargs="+", type=float, metavar="G",
+                   help="the controller's gains: 11 for afsmc/smc "
+                        "(lambda1 lambda2 lambda3 K1|Q1 K2|Q2 Kp1 Ki1 Kd1 Kp2 Ki2 Kd2), "
+                        "9 for kanayama (kx ky ktheta Kp1 Ki1 Kd1 Kp2 Ki2 Kd2)")
+    p.add_argument("--robot-d", type=float, default=0.10,
+                   help="centre-of-mass offset d [m], plant and model (default: 0.10)")
+    p.add_argument("--robot-m", type=float, default=120.0, help="mass m [kg] (default: 120)")
+    p.add_argument("--robot-I", type=float, default=15.0656,
+                   help="inertia I [kg m^2] (default: 15.0656)")
+    p.add_argument("--tau-max", type=float, default=None, metavar="N",
+                   help="enable wheel-torque saturation at N [N m] in the plant (default: off)")
+    p.add_argument("--anti-windup", default="none", choices=["none", "clamp", "backcalc"],
+                   help="NPID anti-windup under saturation (default: none)")
+    p.add_argument("--out", default=None, help="write the time series to this Parquet file")
+    p.add_argument("--all-columns", action="store_true",
+                   help="also write the internal columns (x_e, y_e, sigma, u, beta, ...)")
+
+
+def _json_value(v):
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def metrics_json(metrics: dict) -> dict:
+    out = {}
+    for k, v in metrics.items():
+        if k == "diverged":
+            out[k] = bool(v)
+        elif k in ("saturated_samples", "guard_count", "n_samples"):
+            out[k] = int(v)
+        else:
+            out[k] = _json_value(float(v))
+    return out
+
+
+def run(args) -> int:
+    for name in ("T", "dt", "robot_d", "robot_m", "robot_I"):
+        val = getattr(args, name)
+        if not math.isfinite(val):
+            raise UserError(f"--{name.replace('_', '-')} must be a finite number, got {val}")
+    if not all(math.isfinite(v) for v in args.q0):
+        raise UserError(f"--q0 must be 3 finite numbers, got {args.q0}")
+    names = GENE_NAMES[args.controller]
+    gains = DEFAULT_GAINS[args.controller] if args.gains is None else tuple(args.gains)
+    if len(gains) != len(names):
+        raise UserError(f"--gains needs {len(names)} numbers for {args.controller} "
+                        f"({' '.join(names)}), got {len(gains)}")
+    if not all(math.isfinite(g) for g in gains):
+        raise UserError(f"--gains must be finite numbers, got {list(gains)}")
+    if args.controller != "kanayama" and gains[0] == 0.0:
+        raise UserError("lambda1 (the first gain) must not be 0: the law divides by it")
+    if args.T <= 0:
+        raise UserError(f"--T must be > 0, got {args.T}")
+    if args.dt <= 0:
+        raise UserError(f"--dt must be > 0, got {args.dt}")
+    robot = {"d": args.robot_d, "m": args.robot_m, "I": args.robot_I}
+    if args.tau_max is not None:
+        robot.update(saturation=True, tau_max=args.tau_max)
+    try:
+        plant = RobotParams(**robot)
+        nominal = RobotParams(d=args.robot_d, m=args.robot_m, I=args.robot_I)
+    except ValueError as exc:
+        raise UserError(str(exc).replace("RobotParams.", "robot ")) from None
+    scenario = Scenario(args.trajectory, tuple(args.q0), T=args.T, dt=args.dt, plant=plant)
+    opts = ControllerOptions(anti_windup=args.anti_windup)
+    res = simulate(args.controller, gains, scenario, nominal=nominal, options=opts)
+    metrics = metrics_json(res.metrics)
+    if args.out:
+        cols = None if args.all_columns else PUBLIC_COLUMNS
+        df = res.to_pandas() if cols is None else res.to_pandas(cols)
+        write_table(df, args.out, provenance(res.params, metrics=metrics))
+    print(json.dumps(metrics))
+    return 0
