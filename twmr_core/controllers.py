@@ -117,7 +117,10 @@ def fuzzy_weights(x, mf, phi):
 
 @njit(cache=True, nogil=True)
 def kanayama(kx, ky, kth, x_e, y_e, th_e, v_r, w_r):
-    """Kanayama et al. (1990): v_c = v_r cos th_e + kx x_e, w_c = w_r + v_r (ky y_e + kth sin th_e)."""
+    """Kanayama et al. (1990).
+
+    v_c = v_r cos th_e + kx x_e,  w_c = w_r + v_r (ky y_e + kth sin th_e).
+    """
     return (v_r * math.cos(th_e) + kx * x_e,
             w_r + v_r * (ky * y_e + kth * math.sin(th_e)))
 

@@ -78,7 +78,6 @@ from .params import (
     P_SAT_ON,
     P_TAU_MAX,
     P_VMAX,
-    SMC,
     ControllerOptions,
     RobotParams,
     controller_code,
