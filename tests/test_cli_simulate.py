@@ -1,0 +1,80 @@
+"""`twmr simulate`: output file, metrics on stdout, and one-line errors with nothing written."""
+
+import json
+import math
+
+import pandas as pd
+import pytest
+
+from pipeline.cli import main
+from pipeline.storage import read_meta
+from twmr_core import PUBLIC_COLUMNS
+
+BASE = ["simulate", "--T", "0.5"]
+
+
+def _run(argv, capsys):
+    try:
+        rc = main(argv)
+    except SystemExit as exc:
+        rc = exc.code
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def test_simulate_writes_parquet_and_prints_metrics(tmp_path, capsys):
+    out = tmp_path / "run.parquet"
+    rc, stdout, _ = _run(BASE + ["--out", str(out)], capsys)
+    assert rc == 0
+    metrics = json.loads(stdout)
+    for key in ("rms_e_x", "rms_e_y", "rms_e_theta", "rms_e_pos", "peak_e_pos", "peak_time",
+                "settling_time", "itae", "iae", "ise", "effort", "max_abs_tau",
+                "saturated_samples", "chattering", "diverged", "guard_count"):
+        assert key in metrics
+    df = pd.read_parquet(out)
+    assert tuple(df.columns) == PUBLIC_COLUMNS
+    assert len(df) == 501
+    meta = read_meta(out)
+    assert meta["config"]["controller"] == "afsmc"
+    assert meta["config"]["gains"][5] == 48.12          # Table 5.2 by default
+    assert meta["metrics"]["itae"] == pytest.approx(metrics["itae"])
+
+
+def test_simulate_smc_default_gains_and_saturation(tmp_path, capsys):
+    rc, stdout, _ = _run(BASE + ["--controller", "smc", "--trajectory", "line", "--q0", "0", "0",
+                                 "0", "--tau-max", "20.45"], capsys)
+    m = json.loads(stdout)
+    assert rc == 0 and m["saturated_samples"] > 0 and m["max_abs_tau"] > 20.45
+
+
+@pytest.mark.parametrize("extra, needle", [
+    (["--controller", "pid"], "invalid choice: 'pid'"),
+    (["--gains", "1", "2", "3"], "needs 11 numbers"),
+    (["--gains"] + ["nan"] * 11, "finite"),
+    (["--dt", "0"], "--dt must be > 0"),
+    (["--dt", "-0.001"], "--dt must be > 0"),
+    (["--T", "0"], "--T must be > 0"),
+    (["--T", "-1"], "--T must be > 0"),
+    (["--robot-m", "-120"], "m must be > 0"),
+    (["--q0", "0", "nan", "0"], "--q0"),
+    (["--trajectory", "spiral"], "invalid choice"),
+    (["--gains", "0", "6", "1", "0.1", "0.3", "48", "1.6", "9.2", "96", "0.02", "1.1"],
+     "lambda1"),
+])
+def test_bad_input_one_line_error_no_file(tmp_path, capsys, extra, needle):
+    out = tmp_path / "run.parquet"
+    rc, stdout, stderr = _run(BASE + extra + ["--out", str(out)], capsys)
+    assert rc == 2
+    assert needle in stderr
+    assert len(stderr.strip().splitlines()) == 1
+    assert stdout == ""
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_json_has_no_nan(capsys):
+    # a diverged SMC run has NaN settling time: printed as null, still valid JSON
+    rc, stdout, _ = _run(["simulate", "--controller", "smc", "--trajectory", "line", "--q0", "2",
+                          "1", str(math.pi / 2), "--T", "3"], capsys)
+    m = json.loads(stdout)
+    assert rc == 0 and m["diverged"] is True and m["settling_time"] is None
+    assert m["itae"] == 1e12

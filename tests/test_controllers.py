@@ -1,0 +1,116 @@
+"""Control-law pieces: the fuzzy system of Table 4.1, the adaptation law's sign, the sliding
+surface guard and the jit-versus-py_func agreement of each helper."""
+
+import math
+
+import numpy as np
+import pytest
+from conftest import CHECK_Q0
+
+from twmr_core import Scenario, simulate
+from twmr_core.controllers import (
+    computed_torque,
+    fuzzy_weights,
+    inverse_computed_torque,
+    sliding_surface,
+    triangle,
+    wrap_angle,
+)
+from twmr_core.params import TABLE_4_1
+
+GRID = np.linspace(-1.0, 1.0, 2001)
+
+
+def _phi(x, i, fn=fuzzy_weights):
+    phi = np.zeros(7)
+    fn(x, TABLE_4_1[i], phi)
+    return phi
+
+
+@pytest.mark.parametrize("i", [0, 1])
+def test_weights_sum_to_one_everywhere(i):
+    for x in np.concatenate([GRID, [-1e6, 1e6, 0.0]]):
+        phi = _phi(x, i)
+        assert phi.sum() == pytest.approx(1.0, abs=1e-14)
+        assert np.all(phi >= 0)
+
+
+@pytest.mark.parametrize("i", [0, 1])
+def test_weights_match_table_4_1_directly(i):
+    """Against np.interp of each triangle's three points, a separate evaluation of Table 4.1."""
+    tab = TABLE_4_1[i]
+    for x in GRID:
+        mu = []
+        for a, b, c in tab:
+            if np.isinf(a):
+                mu.append(float(np.interp(x, [b, c], [1.0, 0.0])))
+            elif np.isinf(c):
+                mu.append(float(np.interp(x, [a, b], [0.0, 1.0])))
+            else:
+                mu.append(float(np.interp(x, [a, b, c], [0.0, 1.0, 0.0])))
+        mu = np.array(mu)
+        np.testing.assert_allclose(_phi(x, i), mu / mu.sum(), atol=1e-14)
+
+
+def test_shoulders_saturate():
+    for i, peak in ((0, 0.3), (1, 0.5)):
+        for x in (peak, peak + 0.01, 10.0, 1e9):
+            assert _phi(x, i)[6] == 1.0 and _phi(-x, i)[0] == 1.0
+    assert triangle(0.1, -0.1, 0.0, 0.1) == 0.0 and triangle(0.0, -0.1, 0.0, 0.1) == 1.0
+
+
+def test_adaptation_moves_beta_to_reduce_sigma(check_run):
+    """(4.36): beta_j grows with sigma* phi_j, so f_hat changes with the sign of sigma*; the law
+    subtracts f_hat, which pushes v_c, omega_c against sigma*."""
+    log = check_run.to_pandas()
+    for i in (1, 2):
+        beta = log[[f"beta{i}_{j}" for j in range(1, 8)]].to_numpy()
+        sig = log[f"sigma{i}"].to_numpy()
+        dbeta = np.diff(beta, axis=0)
+        phis = np.array([_phi(x, i - 1) for x in sig[:-1]])
+        df_hat = (dbeta * phis).sum(axis=1)               # change of f_hat at fixed sigma*
+        moving = np.abs(sig[:-1]) > 1e-9
+        assert np.all(np.sign(df_hat[moving]) == np.sign(sig[:-1][moving]))
+        np.testing.assert_allclose(dbeta, 1e-3 * sig[:-1, None] * phis, rtol=1e-9, atol=1e-15)
+
+
+def test_adaptation_off_gives_zero_beta():
+    from twmr_core import ControllerOptions
+
+    res = simulate("afsmc", None, Scenario("eight", CHECK_Q0, T=0.5),
+                   options=ControllerOptions(gamma1=0.0, gamma2=0.0))
+    assert np.all(res.to_pandas().filter(like="beta").to_numpy() == 0.0)
+
+
+def test_guard_fires_on_the_singular_surface():
+    # den = lambda2 x_e + lambda3 = 0 at x_e = -lambda3 / lambda2
+    out = sliding_surface(1.5, 6.0, 1.0, -1.0 / 6.0, 0.2, 0.1, 1.0, 0.1, 1e-6)
+    assert out[4] == 1.0 and np.all(np.isfinite(out))
+    assert sliding_surface(1.5, 6.0, 1.0, 0.3, 0.2, 0.1, 1.0, 0.1, 1e-6)[4] == 0.0
+
+
+def test_computed_torque_inverts():
+    for args in [(0.3, -1.2, 0.5, 0.7), (5.0, 2.0, -1.0, 3.0)]:
+        tr, tl = computed_torque(*args, 120.0, 15.0656, 0.1, 0.135, 0.33)
+        back = inverse_computed_torque(tr, tl, args[2], args[3], 120.0, 15.0656, 0.1, 0.135, 0.33)
+        np.testing.assert_allclose(back, args[:2], rtol=1e-12)
+
+
+def test_wrap_angle():
+    for a in (0.0, 1.0, -3.0, 3.2, -3.2, 7 * math.pi, -7 * math.pi, math.pi, -math.pi, 1e3):
+        w = wrap_angle(a)
+        assert -math.pi < w <= math.pi
+        assert math.cos(w) == pytest.approx(math.cos(a), abs=1e-9)
+    assert wrap_angle(0.25) == 0.25           # exact inside (-pi, pi)
+    assert wrap_angle(-math.pi) == math.pi
+
+
+def test_helpers_jit_equal_py_func():
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        x = rng.normal(scale=0.5)
+        np.testing.assert_array_equal(_phi(x, 1), _phi(x, 1, fuzzy_weights.py_func))
+        args = tuple(rng.normal(size=8)) + (1e-6,)
+        assert sliding_surface(*args) == pytest.approx(sliding_surface.py_func(*args), rel=1e-14)
+        a = rng.normal(scale=10)
+        assert wrap_angle(a) == pytest.approx(wrap_angle.py_func(a), abs=1e-15)
