@@ -1,0 +1,698 @@
+"""Experiment files: TOML in, one frozen, fully validated :class:`Experiment` out.
+
+An experiment is validated once, here, at the edge. Every later stage (the GA, the tables, the
+robustness study) takes the :class:`Experiment` and trusts it. A bad file raises
+:class:`ConfigError` (a ``ValueError``) whose one-line message names the file and the key::
+
+    experiments/x.toml: ga.population must be an integer >= 2, got 1
+
+The schema, every key with its default and unit, is described in ``experiments/README.md``.
+``Experiment.to_dict()`` is the canonical, fully defaulted form of a config (it is stored with
+every result) and ``Experiment.config_hash()`` a short sha256 of its canonical JSON.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import re
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+from twmr_core.disturbances import make_disturbance, measurement_noise
+from twmr_core.metrics import M_DIVERGED, METRIC_NAMES
+from twmr_core.params import CONTROLLERS, GENE_NAMES, ControllerOptions, RobotParams
+from twmr_core.references import TRAJECTORIES
+from twmr_core.simulation import Scenario
+
+
+class ConfigError(ValueError):
+    """An invalid experiment file; the message names the file and the offending key."""
+
+
+# --------------------------------------------------------------------------------------------
+# Defaults
+# --------------------------------------------------------------------------------------------
+
+# The thesis's four cases (SPEC §9).
+DEFAULT_SCENARIOS = (
+    ("line", (0.0, 0.0, 0.0)),
+    ("line", (2.0, 1.0, math.pi / 2)),
+    ("eight", (0.0, 0.0, 0.0)),
+    ("eight", (1.0, 2.0, math.pi / 2)),
+)
+
+
+def _default_bounds(controller: str) -> dict:
+    """SPEC §9 bounds: lambda in [0.01, 10], K|Q in [0, 10], Kp in [0, 100], Ki and Kd in [0, 10].
+
+    Kanayama's kx [1/s], ky [1/m^2] and ktheta [1/m] have no thesis bounds; [0, 10] holds the
+    textbook values (1, 5, 2) well inside and keeps the law's gain on v_r bounded.
+    """
+    out = {}
+    for g in GENE_NAMES[controller]:
+        if g.startswith("lambda"):
+            out[g] = (0.01, 10.0)
+        elif g.startswith("kp"):
+            out[g] = (0.0, 100.0)
+        else:  # k1 k2 q1 q2 ki* kd* kx ky ktheta
+            out[g] = (0.0, 10.0)
+    return out
+
+
+# Metrics the GA may minimise (each is a cost: smaller is better).
+FITNESS_METRICS = ("itae", "iae", "ise", "rms_e_x", "rms_e_y", "rms_e_theta", "rms_e_pos",
+                   "peak_e_pos", "final_e_pos", "effort", "chattering")
+ROBUST_MODES = ("none", "mean", "worst")
+CROSSOVERS = ("sbx", "blend")
+MUTATIONS = ("polynomial", "gaussian")
+SELECTIONS = ("tournament",)
+DISTURBANCE_KINDS = ("none", "step", "sinusoid", "random")
+_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
+
+
+# --------------------------------------------------------------------------------------------
+# Sections
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ScenarioSpec:
+    """One entry of ``[[scenarios]]``: trajectory, q0 = (x [m], y [m], theta [rad]), T [s],
+    dt [s] and a label (default: trajectory and q0, as :class:`twmr_core.Scenario` names it)."""
+
+    trajectory: str
+    q0: tuple
+    T: float = 5.0
+    dt: float = 1e-3
+    name: str = ""
+
+    @property
+    def n(self) -> int:
+        return int(round(self.T / self.dt))
+
+    def build(self, plant: RobotParams | None = None, disturbance=None, noise=None) -> Scenario:
+        return Scenario(self.trajectory, self.q0, T=self.T, dt=self.dt, plant=plant,
+                        disturbance=disturbance, noise=noise, name=self.name)
+
+    def as_dict(self) -> dict:
+        return {"trajectory": self.trajectory, "q0": list(self.q0), "T": self.T, "dt": self.dt,
+                "name": self.name}
+
+
+@dataclass(frozen=True)
+class GASettings:
+    """``[ga]``: the genetic algorithm (see :mod:`pipeline.ga`).
+
+    Attributes
+    ----------
+    population : int — individuals per generation (>= 2)
+    generations : int — generations after the initial one (>= 1)
+    selection : str — 'tournament' (of ``tournsize`` individuals)
+    tournsize : int
+    crossover : str — 'sbx' (bounded simulated binary, ``cx_eta``) or 'blend'
+        (BLX-alpha with ``cx_alpha``, clipped to the bounds)
+    cx_prob : float — probability that a pair is crossed [-]
+    cx_eta : float — SBX distribution index (large: children near their parents) [-]
+    cx_alpha : float — BLX-alpha extension [-]
+    mutation : str — 'polynomial' (bounded, ``mut_eta``) or 'gaussian' (sigma = ``mut_sigma``
+        times the gene's range, clipped to the bounds)
+    mut_prob : float — probability that an individual is mutated [-]
+    mut_indpb : float — probability that each gene of a mutated individual changes [-]
+    mut_eta : float — polynomial-mutation distribution index [-]
+    mut_sigma : float — Gaussian step as a fraction of the gene's range [-]
+    elite : int — best-ever individuals copied unchanged into every generation (hall of fame)
+    """
+
+    population: int = 30
+    generations: int = 30
+    selection: str = "tournament"
+    tournsize: int = 3
+    crossover: str = "sbx"
+    cx_prob: float = 0.9
+    cx_eta: float = 10.0
+    cx_alpha: float = 0.3
+    mutation: str = "polynomial"
+    mut_prob: float = 0.5
+    mut_indpb: float = 0.2
+    mut_eta: float = 15.0
+    mut_sigma: float = 0.1
+    elite: int = 2
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class FitnessSettings:
+    """``[fitness]``: what the GA minimises.
+
+    fitness = sum_s weights[s] * metric(scenario s), with a diverged run counted as the
+    controller's penalty. With ``robust = 'mean'`` or ``'worst'`` the sum is taken on each of
+    ``draws`` fixed perturbed plants (``[uncertainty]``, drawn once from ``draw_seed``) and
+    then averaged or maximised over the draws.
+    """
+
+    metric: str = "itae"
+    weights: tuple = ()
+    robust: str = "none"
+    draws: int = 10
+    draw_seed: int = 0
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        d["weights"] = list(self.weights)
+        return d
+
+
+@dataclass(frozen=True)
+class DisturbanceSpec:
+    """``[disturbance]``: torque disturbance of every scenario (twmr_core.disturbances).
+
+    kind : 'none', 'step', 'sinusoid' or 'random' (band-limited noise)
+    amplitude : (tau_dv [N], tau_domega [N m]) of a step or sinusoid
+    t0 : step time [s]; freq : sinusoid frequency [Hz]; phase : [rad]
+    std : (tau_dv [N], tau_domega [N m]) standard deviation of a random disturbance
+    cutoff : corner frequency of the random disturbance [Hz]
+    """
+
+    kind: str = "none"
+    amplitude: tuple = (0.0, 0.0)
+    t0: float = 1.0
+    freq: float = 1.0
+    phase: float = 0.0
+    std: tuple = (0.0, 0.0)
+    cutoff: float = 2.0
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        d["amplitude"], d["std"] = list(self.amplitude), list(self.std)
+        return d
+
+    def scaled(self, factor: float) -> dict:
+        """The ``make_disturbance`` spec with amplitude and std multiplied by ``factor``."""
+        d = self.as_dict()
+        d["amplitude"] = [factor * a for a in self.amplitude]
+        d["std"] = [factor * s for s in self.std]
+        return d
+
+
+@dataclass(frozen=True)
+class NoiseSpec:
+    """``[noise]``: std of white measurement noise on (x [m], y [m], theta [rad], v [m/s],
+    omega [rad/s]); all zero (the default) means no noise."""
+
+    std: tuple = (0.0, 0.0, 0.0, 0.0, 0.0)
+
+    @property
+    def active(self) -> bool:
+        return any(s > 0 for s in self.std)
+
+    def as_dict(self) -> dict:
+        return {"std": list(self.std)}
+
+
+@dataclass(frozen=True)
+class UncertaintySpec:
+    """``[uncertainty]``: ranges of the plant perturbations drawn by :mod:`pipeline.uncertainty`.
+
+    Each is a uniform range [lo, hi]. ``m``, ``I``, ``r``, ``L`` are factors [-] on the
+    nominal model's values, ``d`` is the plant's centre-of-mass offset itself [m], and
+    ``disturbance`` a factor [-] on the ``[disturbance]`` amplitude and std.
+    """
+
+    m: tuple = (0.7, 1.3)
+    I: tuple = (0.7, 1.3)
+    d: tuple = (0.0, 0.1)
+    r: tuple = (1.0, 1.0)
+    L: tuple = (1.0, 1.0)
+    disturbance: tuple = (1.0, 1.0)
+
+    def as_dict(self) -> dict:
+        return {k: list(v) for k, v in asdict(self).items()}
+
+
+# --------------------------------------------------------------------------------------------
+# The experiment
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A validated experiment (build it with :func:`load_experiment` or
+    :func:`experiment_from_dict`, not directly).
+
+    Attributes
+    ----------
+    name, description : str
+    controllers : tuple of str — each of 'afsmc', 'smc', 'kanayama'
+    seeds : tuple of int — one GA run per controller and seed
+    scenarios : tuple of ScenarioSpec — the base scenario set
+    nominal : RobotParams — the controller's model
+    plant : RobotParams — the simulated robot (keys not given inherit the nominal's)
+    options : ControllerOptions
+    bounds : tuple of (controller, ((gene, lo, hi), ...)) — for all three controllers
+    ga, fitness, disturbance, noise, uncertainty : the sections
+    source : str — where it came from (for messages; not part of the config)
+    """
+
+    name: str
+    description: str
+    controllers: tuple
+    seeds: tuple
+    scenarios: tuple
+    nominal: RobotParams
+    plant: RobotParams
+    options: ControllerOptions
+    bounds: tuple
+    ga: GASettings
+    fitness: FitnessSettings
+    disturbance: DisturbanceSpec
+    noise: NoiseSpec
+    uncertainty: UncertaintySpec
+    source: str = field(default="<dict>", compare=False)
+
+    # -- canonical form -------------------------------------------------------------------
+
+    def to_dict(self) -> dict:
+        """The canonical, fully defaulted config (plain JSON types; TOML-shaped)."""
+        return {
+            "name": self.name,
+            "description": self.description,
+            "controllers": list(self.controllers),
+            "seeds": list(self.seeds),
+            "scenarios": [s.as_dict() for s in self.scenarios],
+            "robot": {"nominal": self.nominal.as_dict(), "plant": self.plant.as_dict()},
+            "controller": self.options.as_dict(),
+            "bounds": {c: {g: [lo, hi] for g, lo, hi in b} for c, b in self.bounds},
+            "ga": self.ga.as_dict(),
+            "fitness": self.fitness.as_dict(),
+            "disturbance": self.disturbance.as_dict(),
+            "noise": self.noise.as_dict(),
+            "uncertainty": self.uncertainty.as_dict(),
+        }
+
+    def config_hash(self, exclude: tuple = ()) -> str:
+        """12 hex digits of the sha256 of the canonical JSON (top-level keys in ``exclude``
+        left out)."""
+        d = {k: v for k, v in self.to_dict().items() if k not in exclude}
+        text = json.dumps(d, sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+    def with_overrides(self, **changes) -> Experiment:
+        """A re-validated copy with top-level keys replaced (e.g. ``seeds=[1, 2]``)."""
+        d = self.to_dict()
+        for k, v in changes.items():
+            if k not in d:
+                raise ConfigError(f"{self.source}: unknown key {k}")
+            d[k] = list(v) if isinstance(v, tuple) else v
+        return experiment_from_dict(d, self.source)
+
+    # -- genes ----------------------------------------------------------------------------
+
+    def gene_names(self, controller: str) -> tuple:
+        return GENE_NAMES[controller]
+
+    def bounds_array(self, controller: str) -> np.ndarray:
+        """Gene bounds, shape (n_genes, 2): column 0 lo, column 1 hi, in GENE_NAMES order."""
+        for c, b in self.bounds:
+            if c == controller:
+                return np.array([[lo, hi] for _, lo, hi in b], dtype=float)
+        raise KeyError(controller)
+
+    # -- scenarios and fitness ------------------------------------------------------------
+
+    def base_scenarios(self) -> list:
+        """The scenario set on the configured plant, without disturbance or noise."""
+        return [s.build(plant=self.plant) for s in self.scenarios]
+
+    def nominal_scenarios(self) -> list:
+        """The scenario set on the configured plant with the configured disturbance and noise.
+
+        Random signals (a 'random' disturbance, measurement noise) come from
+        ``numpy.random.default_rng(fitness.draw_seed)``, scenario by scenario in order, so they
+        are the same for every individual, generation and GA seed.
+        """
+        rng = np.random.default_rng(self.fitness.draw_seed)
+        spec = self.disturbance.as_dict()
+        out = []
+        for s in self.scenarios:
+            dist = make_disturbance(spec, s.n, s.dt, rng)
+            noise = measurement_noise(s.n, rng, self.noise.std) if self.noise.active else None
+            out.append(s.build(plant=self.plant, disturbance=dist, noise=noise))
+        return out
+
+    def fitness_scenarios(self) -> list:
+        """The scenarios one fitness value is computed on.
+
+        ``robust = 'none'``: :meth:`nominal_scenarios` (len = n_scenarios). Otherwise the
+        ``draws`` perturbed copies of :func:`pipeline.uncertainty.draw_scenarios`, draw-major
+        (entry k * n_scenarios + s is draw k of base scenario s), drawn from
+        ``default_rng(fitness.draw_seed)``: fixed draws, identical for every individual.
+        """
+        if self.fitness.robust == "none":
+            return self.nominal_scenarios()
+        from .uncertainty import draw_scenarios
+
+        rng = np.random.default_rng(self.fitness.draw_seed)
+        return draw_scenarios(self, self.base_scenarios(), rng, self.fitness.draws)
+
+    def aggregate(self, metrics: np.ndarray) -> np.ndarray:
+        """Fitness of each individual from the metrics of :meth:`fitness_scenarios`.
+
+        Parameters
+        ----------
+        metrics : ndarray, shape (n_ind, n_fitness_scenarios, N_METRICS) — evaluate_batch output
+
+        Returns
+        -------
+        ndarray, shape (n_ind,) — weighted sum over the base scenarios of the fitness metric
+        (a diverged run counts as ``controller.penalty``), then the mean or the worst over the
+        draws when ``robust`` is 'mean' or 'worst'.
+        """
+        metrics = np.asarray(metrics, dtype=float)
+        n_base = len(self.scenarios)
+        n_draws = 1 if self.fitness.robust == "none" else self.fitness.draws
+        if metrics.ndim != 3 or metrics.shape[1] != n_base * n_draws:
+            raise ValueError(f"metrics must have shape (n_ind, {n_base * n_draws}, n_metrics), "
+                             f"got {metrics.shape}")
+        val = metrics[..., METRIC_NAMES.index(self.fitness.metric)]
+        bad = (metrics[..., M_DIVERGED] != 0) | ~np.isfinite(val)
+        val = np.where(bad, self.options.penalty, val)
+        per_draw = val.reshape(val.shape[0], n_draws, n_base) @ np.asarray(self.fitness.weights)
+        if self.fitness.robust == "worst":
+            return per_draw.max(axis=1)
+        return per_draw.mean(axis=1)
+
+
+# --------------------------------------------------------------------------------------------
+# Validation
+# --------------------------------------------------------------------------------------------
+
+
+class _V:
+    """Small validators that raise ConfigError naming ``source`` and the dotted key."""
+
+    def __init__(self, source: str):
+        self.source = source
+
+    def fail(self, msg: str):
+        raise ConfigError(f"{self.source}: {msg}")
+
+    def table(self, v, key: str, allowed) -> dict:
+        if v is None:
+            return {}
+        if not isinstance(v, dict):
+            self.fail(f"{key} must be a table, got {type(v).__name__} {v!r}")
+        unknown = [k for k in v if k not in allowed]
+        if unknown:
+            where = f"{key}." if key else ""
+            self.fail(f"unknown key {where}{unknown[0]} (allowed: {', '.join(allowed)})")
+        return v
+
+    def number(self, v, key: str, lo=None, hi=None, lo_open=False) -> float:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            self.fail(f"{key} must be a finite number, got {v!r}")
+        if lo is not None and (v <= lo if lo_open else v < lo):
+            self.fail(f"{key} must be {'>' if lo_open else '>='} {lo:g}, got {v!r}")
+        if hi is not None and v > hi:
+            self.fail(f"{key} must be <= {hi:g}, got {v!r}")
+        return float(v)
+
+    def integer(self, v, key: str, lo=None) -> int:
+        if isinstance(v, bool) or not isinstance(v, int) or (lo is not None and v < lo):
+            bound = "" if lo is None else f" >= {lo}"
+            self.fail(f"{key} must be an integer{bound}, got {v!r}")
+        return int(v)
+
+    def boolean(self, v, key: str) -> bool:
+        if not isinstance(v, bool):
+            self.fail(f"{key} must be true or false, got {v!r}")
+        return v
+
+    def string(self, v, key: str, choices=None) -> str:
+        if not isinstance(v, str):
+            self.fail(f"{key} must be a string, got {v!r}")
+        if choices is not None and v not in choices:
+            self.fail(f"{key} must be one of {', '.join(choices)}, got {v!r}")
+        return v
+
+    def vector(self, v, key: str, n: int, lo=None) -> tuple:
+        if not isinstance(v, (list, tuple)) or len(v) != n:
+            self.fail(f"{key} must be a list of {n} numbers, got {v!r}")
+        return tuple(self.number(x, f"{key}[{i}]", lo=lo) for i, x in enumerate(v))
+
+    def pair(self, v, key: str, lo=None, lo_open=False) -> tuple:
+        if not isinstance(v, (list, tuple)) or len(v) != 2:
+            self.fail(f"{key} must be a pair [lo, hi] of numbers, got {v!r}")
+        a = self.number(v[0], f"{key}[0]", lo=lo, lo_open=lo_open)
+        b = self.number(v[1], f"{key}[1]", lo=lo, lo_open=lo_open)
+        if a > b:
+            self.fail(f"{key} has lo > hi: [{a:g}, {b:g}]")
+        return a, b
+
+
+_TOP = ("name", "description", "controllers", "seeds", "scenarios", "robot", "controller",
+        "bounds", "ga", "fitness", "disturbance", "noise", "uncertainty")
+_ROBOT_FIELDS = tuple(f.name for f in fields(RobotParams))
+_OPTION_FIELDS = tuple(f.name for f in fields(ControllerOptions))
+
+
+def _robot(v: _V, d: dict, key: str, base: RobotParams) -> RobotParams:
+    d = v.table(d, key, _ROBOT_FIELDS)
+    vals = {}
+    for k, x in d.items():
+        if k in ("saturation", "motor"):
+            vals[k] = v.boolean(x, f"{key}.{k}")
+        else:
+            vals[k] = v.number(x, f"{key}.{k}")
+    try:
+        return base.replace(**vals)
+    except ValueError as exc:
+        v.fail(str(exc).replace("RobotParams.", f"{key}."))
+
+
+def _options(v: _V, d: dict) -> ControllerOptions:
+    d = v.table(d, "controller", _OPTION_FIELDS)
+    vals = {}
+    for k, x in d.items():
+        key = f"controller.{k}"
+        if k == "anti_windup":
+            vals[k] = v.string(x, key, ("none", "clamp", "backcalc"))
+        elif k == "membership":
+            try:
+                mf = np.array(x, dtype=float)
+            except (TypeError, ValueError):
+                v.fail(f"{key} must be a 2 x 7 x 3 nested list of numbers, got {x!r}")
+            if mf.shape != (2, 7, 3) or np.isnan(mf).any():
+                v.fail(f"{key} must be a 2 x 7 x 3 nested list of numbers (a, b, c), "
+                       f"got shape {mf.shape}")
+            vals[k] = mf
+        else:
+            vals[k] = v.number(x, key)
+    try:
+        return ControllerOptions(**vals)
+    except ValueError as exc:
+        v.fail(str(exc).replace("ControllerOptions.", "controller."))
+
+
+def _scenarios(v: _V, raw) -> tuple:
+    if raw is None:
+        raw = [{"trajectory": t, "q0": list(q)} for t, q in DEFAULT_SCENARIOS]
+    if not isinstance(raw, list) or not raw:
+        v.fail(f"scenarios must be a non-empty list of tables ([[scenarios]]), got {raw!r}")
+    out, names = [], set()
+    for i, s in enumerate(raw):
+        key = f"scenarios[{i}]"
+        s = v.table(s, key, ("trajectory", "q0", "T", "dt", "name"))
+        if "trajectory" not in s:
+            v.fail(f"{key}.trajectory is missing (one of {', '.join(TRAJECTORIES)})")
+        traj = v.string(s["trajectory"], f"{key}.trajectory", tuple(TRAJECTORIES))
+        q0 = v.vector(s.get("q0", [0.0, 0.0, 0.0]), f"{key}.q0", 3)
+        T = v.number(s.get("T", 5.0), f"{key}.T", lo=0.0, lo_open=True)
+        dt = v.number(s.get("dt", 1e-3), f"{key}.dt", lo=0.0, lo_open=True)
+        if dt > T:
+            v.fail(f"{key}.dt = {dt:g} must not exceed {key}.T = {T:g}")
+        name = v.string(s.get("name", ""), f"{key}.name")
+        name = name or Scenario(traj, q0, T=T, dt=dt).name
+        if name in names:
+            v.fail(f"{key}.name {name!r} is used twice; give the scenarios distinct names")
+        names.add(name)
+        out.append(ScenarioSpec(traj, q0, T, dt, name))
+    return tuple(out)
+
+
+def _bounds(v: _V, raw) -> tuple:
+    raw = v.table(raw, "bounds", tuple(CONTROLLERS))
+    out = []
+    for c in CONTROLLERS:
+        b = _default_bounds(c)
+        given = v.table(raw.get(c), f"bounds.{c}", GENE_NAMES[c])
+        for g, pair in given.items():
+            b[g] = v.pair(pair, f"bounds.{c}.{g}")
+        for g in ("lambda1",) if c != "kanayama" else ():
+            if b[g][0] <= 0:
+                v.fail(f"bounds.{c}.{g} must have lo > 0 (the law divides by {g}), "
+                       f"got [{b[g][0]:g}, {b[g][1]:g}]")
+        out.append((c, tuple((g, b[g][0], b[g][1]) for g in GENE_NAMES[c])))
+    return tuple(out)
+
+
+def _ga(v: _V, raw) -> GASettings:
+    names = tuple(f.name for f in fields(GASettings))
+    d = v.table(raw, "ga", names)
+    dflt = GASettings()
+    get = lambda k: d.get(k, getattr(dflt, k))  # noqa: E731
+    pop = v.integer(get("population"), "ga.population", lo=2)
+    elite = v.integer(get("elite"), "ga.elite", lo=0)
+    if elite >= pop:
+        v.fail(f"ga.elite must be smaller than ga.population = {pop}, got {elite}")
+    tsize = v.integer(get("tournsize"), "ga.tournsize", lo=1)
+    return GASettings(
+        population=pop,
+        generations=v.integer(get("generations"), "ga.generations", lo=1),
+        selection=v.string(get("selection"), "ga.selection", SELECTIONS),
+        tournsize=tsize,
+        crossover=v.string(get("crossover"), "ga.crossover", CROSSOVERS),
+        cx_prob=v.number(get("cx_prob"), "ga.cx_prob", lo=0.0, hi=1.0),
+        cx_eta=v.number(get("cx_eta"), "ga.cx_eta", lo=0.0, lo_open=True),
+        cx_alpha=v.number(get("cx_alpha"), "ga.cx_alpha", lo=0.0),
+        mutation=v.string(get("mutation"), "ga.mutation", MUTATIONS),
+        mut_prob=v.number(get("mut_prob"), "ga.mut_prob", lo=0.0, hi=1.0),
+        mut_indpb=v.number(get("mut_indpb"), "ga.mut_indpb", lo=0.0, hi=1.0),
+        mut_eta=v.number(get("mut_eta"), "ga.mut_eta", lo=0.0, lo_open=True),
+        mut_sigma=v.number(get("mut_sigma"), "ga.mut_sigma", lo=0.0, lo_open=True),
+        elite=elite,
+    )
+
+
+def _fitness(v: _V, raw, n_scen: int) -> FitnessSettings:
+    d = v.table(raw, "fitness", ("metric", "weights", "robust", "draws", "draw_seed"))
+    metric = v.string(d.get("metric", "itae"), "fitness.metric", FITNESS_METRICS)
+    weights = v.vector(d.get("weights", [1.0] * n_scen), "fitness.weights", n_scen, lo=0.0)
+    if not any(w > 0 for w in weights):
+        v.fail("fitness.weights must have at least one weight > 0")
+    return FitnessSettings(
+        metric=metric, weights=weights,
+        robust=v.string(d.get("robust", "none"), "fitness.robust", ROBUST_MODES),
+        draws=v.integer(d.get("draws", 10), "fitness.draws", lo=1),
+        draw_seed=v.integer(d.get("draw_seed", 0), "fitness.draw_seed", lo=0),
+    )
+
+
+def _disturbance(v: _V, raw) -> DisturbanceSpec:
+    d = v.table(raw, "disturbance", tuple(f.name for f in fields(DisturbanceSpec)))
+    dflt = DisturbanceSpec()
+    return DisturbanceSpec(
+        kind=v.string(d.get("kind", dflt.kind), "disturbance.kind", DISTURBANCE_KINDS),
+        amplitude=v.vector(d.get("amplitude", list(dflt.amplitude)), "disturbance.amplitude", 2),
+        t0=v.number(d.get("t0", dflt.t0), "disturbance.t0", lo=0.0),
+        freq=v.number(d.get("freq", dflt.freq), "disturbance.freq", lo=0.0),
+        phase=v.number(d.get("phase", dflt.phase), "disturbance.phase"),
+        std=v.vector(d.get("std", list(dflt.std)), "disturbance.std", 2, lo=0.0),
+        cutoff=v.number(d.get("cutoff", dflt.cutoff), "disturbance.cutoff", lo=0.0,
+                        lo_open=True),
+    )
+
+
+def _uncertainty(v: _V, raw) -> UncertaintySpec:
+    d = v.table(raw, "uncertainty", tuple(f.name for f in fields(UncertaintySpec)))
+    dflt = UncertaintySpec()
+    vals = {}
+    for k in ("m", "I", "r", "L"):
+        vals[k] = v.pair(d.get(k, list(getattr(dflt, k))), f"uncertainty.{k}", lo=0.0,
+                         lo_open=True)
+    vals["d"] = v.pair(d.get("d", list(dflt.d)), "uncertainty.d")
+    vals["disturbance"] = v.pair(d.get("disturbance", list(dflt.disturbance)),
+                                 "uncertainty.disturbance", lo=0.0)
+    return UncertaintySpec(**vals)
+
+
+def _unique(v: _V, items: list, key: str):
+    seen = set()
+    for x in items:
+        if x in seen:
+            v.fail(f"{key} lists {x!r} twice")
+        seen.add(x)
+
+
+def experiment_from_dict(d: dict, source: str = "<dict>") -> Experiment:
+    """Validate a config mapping (a parsed TOML file) and build the :class:`Experiment`.
+
+    Parameters
+    ----------
+    d : dict — the config; missing keys take their defaults (experiments/README.md)
+    source : str — the file name used in error messages
+
+    Raises
+    ------
+    ConfigError — on the first unknown key, wrong type or out-of-range value, naming it
+    """
+    v = _V(source)
+    d = v.table(d, "", _TOP)
+
+    stem = Path(source).stem if source not in ("<dict>", "") else "experiment"
+    name = v.string(d.get("name", stem), "name")
+    if not _NAME_RE.match(name):
+        v.fail(f"name must be letters, digits, '.', '_' or '-' (it names the results folder), "
+               f"got {name!r}")
+    description = v.string(d.get("description", ""), "description")
+
+    ctrl = d.get("controllers", ["afsmc", "smc"])
+    if not isinstance(ctrl, list) or not ctrl:
+        v.fail(f"controllers must be a non-empty list such as [\"afsmc\", \"smc\"], got {ctrl!r}")
+    controllers = tuple(v.string(c, f"controllers[{i}]", tuple(CONTROLLERS))
+                        for i, c in enumerate(ctrl))
+    _unique(v, list(controllers), "controllers")
+
+    seeds_raw = d.get("seeds", [0])
+    if not isinstance(seeds_raw, list) or not seeds_raw:
+        v.fail(f"seeds must be a non-empty list of integers >= 0, got {seeds_raw!r}")
+    seeds = tuple(v.integer(s, f"seeds[{i}]", lo=0) for i, s in enumerate(seeds_raw))
+    _unique(v, list(seeds), "seeds")
+
+    scenarios = _scenarios(v, d.get("scenarios"))
+    robot = v.table(d.get("robot"), "robot", ("nominal", "plant"))
+    nominal = _robot(v, robot.get("nominal"), "robot.nominal", RobotParams())
+    plant = _robot(v, robot.get("plant"), "robot.plant", nominal)
+
+    return Experiment(
+        name=name, description=description, controllers=controllers, seeds=seeds,
+        scenarios=scenarios, nominal=nominal, plant=plant, options=_options(v, d.get("controller")),
+        bounds=_bounds(v, d.get("bounds")), ga=_ga(v, d.get("ga")),
+        fitness=_fitness(v, d.get("fitness"), len(scenarios)),
+        disturbance=_disturbance(v, d.get("disturbance")),
+        noise=NoiseSpec(v.vector(v.table(d.get("noise"), "noise", ("std",)).get(
+            "std", [0.0] * 5), "noise.std", 5, lo=0.0)),
+        uncertainty=_uncertainty(v, d.get("uncertainty")),
+        source=source,
+    )
+
+
+def load_experiment(path: str | Path) -> Experiment:
+    """Read and validate an experiment TOML file.
+
+    Raises
+    ------
+    ConfigError — if the file is missing, is not valid TOML, or fails validation
+    """
+    p = Path(path)
+    try:
+        text = p.read_bytes()
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such experiment file") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    try:
+        d = tomllib.loads(text.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: invalid TOML: {exc}") from None
+    return experiment_from_dict(d, str(path))
