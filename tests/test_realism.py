@@ -311,3 +311,160 @@ def test_kanayama_law_is_the_textbook_formula():
     w_c = df.omega_ref + df.v_ref * (ky * df.y_e + kth * np.sin(df.e_theta))
     np.testing.assert_allclose(df.v_c, v_c, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(df.omega_c, w_c, rtol=1e-12, atol=1e-12)
+
+
+# --------------------------------------------------------------------------------------------
+# Monte Carlo robustness (twmr robustness)
+# --------------------------------------------------------------------------------------------
+
+TINY = {
+    "name": "tiny", "controllers": ["afsmc", "kanayama"], "seeds": [1, 2],
+    "scenarios": [{"trajectory": "line", "q0": [0.5, -0.5, 0.0], "T": 1.0},
+                  {"trajectory": "eight", "q0": [1.0, 2.0, math.pi / 2], "T": 1.0}],
+    "uncertainty": {"m": [0.7, 1.3], "I": [0.7, 1.3], "d": [0.0, 0.1]},
+}
+
+
+def _results(tmp_path, config=TINY):
+    """A results folder as `twmr tune` leaves it: runs.parquet with the config in its metadata
+    (here the genes are the default gains and a 10 % variation, not a GA's)."""
+    import pandas as pd
+
+    from pipeline.config import experiment_from_dict
+    from pipeline.storage import provenance, write_table
+    from twmr_core import GENE_NAMES
+
+    exp = experiment_from_dict(config)
+    rows = []
+    for c in exp.controllers:
+        for s in exp.seeds:
+            genes = np.asarray(DEFAULT_GAINS[c]) * (1.0 + 0.1 * (s - 1))
+            rows.append({"run_id": f"{c}-{s}", "controller": c, "seed": s,
+                         **dict(zip(GENE_NAMES[c], genes, strict=True))})
+    folder = tmp_path / exp.name
+    write_table(pd.DataFrame(rows), folder / "runs.parquet", provenance(exp.to_dict()))
+    return folder
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    from pipeline.robustness import load_runs, study
+
+    exp, runs = load_runs(_results(tmp_path_factory.mktemp("rob")))
+    return exp, runs, study(exp, runs, draws=3, seed=4, n_jobs=1, chunk=2)
+
+
+def test_robustness_table_layout(tiny):
+    exp, runs, tab = tiny
+    assert len(tab) == len(runs) * 2 * 2 * 3 * len(exp.scenarios)
+    assert not tab.duplicated(["run_id", "saturation", "disturbed", "draw", "scenario"]).any()
+    np.testing.assert_array_equal(tab.success, (tab.final_e_pos < 0.05) & ~tab.diverged)
+    assert tab.groupby("controller").is_best.sum().eq(len(exp.scenarios) * 12).all()
+    # a draw's robot is the same under every condition and every run
+    assert (tab.groupby("draw")[["m", "I", "d"]].nunique() == 1).all().all()
+    assert tab.m.between(0.7 * 120, 1.3 * 120).all() and tab.d.between(0.0, 0.1).all()
+    # the saturated conditions saturate, the ideal ones never do
+    assert (tab.saturated_samples[~tab.saturation] == 0).all()
+    assert (tab.saturated_samples[tab.saturation] > 0).mean() > 0.9
+
+
+def test_robustness_rows_match_a_direct_simulation(tiny):
+    exp, runs, tab = tiny
+    row = tab[(tab.controller == "kanayama") & (tab.run_id == "kanayama-2") & tab.saturation
+              & ~tab.disturbed & (tab.draw == 2) & (tab.scenario_index == 1)].iloc[0]
+    genes = runs.set_index("run_id").loc["kanayama-2", ["kx", "ky", "ktheta", "kp1", "ki1", "kd1",
+                                                         "kp2", "ki2", "kd2"]].to_numpy(float)
+    plant = RobotParams(m=row.m, I=row.I, d=row.d, saturation=True)
+    sc = exp.scenarios[1]
+    res = simulate("kanayama", genes, Scenario(sc.trajectory, sc.q0, T=sc.T, plant=plant),
+                   nominal=exp.nominal, options=exp.options)
+    assert row.itae == pytest.approx(res.metrics["itae"], rel=1e-12)
+    assert row.max_abs_tau == pytest.approx(res.metrics["max_abs_tau"], rel=1e-12)
+
+
+def test_robustness_same_seed_same_table(tiny):
+    from pipeline.robustness import study
+
+    exp, runs, tab = tiny
+    again = study(exp, runs, draws=3, seed=4, n_jobs=2, backend="threading", chunk=1)
+    import pandas as pd
+
+    pd.testing.assert_frame_equal(tab, again)
+    other = study(exp, runs, draws=3, seed=5, n_jobs=1)
+    assert not np.allclose(other.m, tab.m)
+    # the first draws of a larger study are the same robots (pipeline.uncertainty draws every
+    # plant before any signal, so only the undisturbed rows repeat exactly)
+    more = study(exp, runs, draws=4, seed=4, n_jobs=1, only_best=True)
+    first = more[(more.draw < 3) & ~more.disturbed].reset_index(drop=True)
+    pd.testing.assert_frame_equal(first, tab[tab.is_best & ~tab.disturbed].reset_index(drop=True))
+
+
+def test_robustness_disturbed_condition_uses_the_study_disturbance(tiny):
+    exp, runs, tab = tiny
+    key = ["run_id", "saturation", "draw", "scenario_index"]
+    quiet = tab[~tab.disturbed].set_index(key).sort_index()
+    loud = tab[tab.disturbed].set_index(key).sort_index()
+    assert (quiet.itae != loud.itae).mean() > 0.9
+    # the disturbance costs tracking on average, not never
+    assert (loud.rms_e_pos - quiet.rms_e_pos).median() != 0
+
+
+def test_robustness_cli_writes_parquet_with_provenance(tmp_path, capsys):
+    import pandas as pd
+
+    from pipeline.cli import main
+    from pipeline.storage import read_meta
+
+    folder = _results(tmp_path)
+    assert main(["robustness", "--results", str(folder), "--draws", "2", "--seed", "9",
+                 "--n-jobs", "1", "--runs", "best"]) == 0
+    tab = pd.read_parquet(folder / "robustness.parquet")
+    assert len(tab) == 2 * 2 * 2 * 2 * 2 and tab.is_best.all()
+    meta = read_meta(folder / "robustness.parquet")
+    assert meta["robustness"]["seed"] == 9 and meta["robustness"]["draws"] == 2
+    assert meta["config"]["name"] == "tiny"
+    assert meta["robustness"]["disturbed_condition"]["disturbance"]["kind"] == "random"
+    assert "success_rate" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(("argv", "needle"), [
+    (["--draws", "0"], "--draws"),
+    (["--seed", "-1"], "--seed"),
+    (["--success-tol", "nan"], "--success-tol"),
+    (["--stress", "/nonexistent.toml"], "no such stress file"),
+])
+def test_robustness_bad_input_one_line_no_file(tmp_path, capsys, argv, needle):
+    from pipeline.cli import main
+
+    folder = _results(tmp_path)
+    with pytest.raises(SystemExit) as exc:
+        main(["robustness", "--results", str(folder), *argv])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert needle in err and "\n" not in err
+    assert not (folder / "robustness.parquet").exists()
+
+
+def test_robustness_missing_results_folder(tmp_path, capsys):
+    from pipeline.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["robustness", "--results", str(tmp_path / "nope")])
+    assert exc.value.code == 2 and "no such results folder" in capsys.readouterr().err
+
+
+def test_robustness_stress_file_replaces_the_uncertainty(tmp_path):
+    from pipeline.robustness import apply_stress, load_runs
+
+    exp, _ = load_runs(_results(tmp_path))
+    f = tmp_path / "stress.toml"
+    f.write_text('[uncertainty]\nm = [1.5, 1.6]\n[disturbance]\nkind = "step"\n'
+                 'amplitude = [50.0, 5.0]\n')
+    s = apply_stress(exp, f)
+    assert s.uncertainty.m == (1.5, 1.6) and s.disturbance.kind == "step"
+    assert s.scenarios == exp.scenarios and s.controllers == exp.controllers
+    f.write_text("[ga]\npopulation = 3\n")
+    from pipeline.cli import UserError
+
+    with pytest.raises(UserError, match="unknown key ga"):
+        apply_stress(exp, f)

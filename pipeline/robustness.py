@@ -1,0 +1,358 @@
+"""Monte Carlo robustness of tuned gains: every run's best gains on perturbed robots.
+
+Reads <results>/runs.parquet (one row per GA run: run_id, controller, seed and the best genes,
+named as twmr_core.GENE_NAMES) and the experiment config stored in its metadata, draws --draws
+perturbed robots from the experiment's [uncertainty] (m, I, r, L factors, d [m], disturbance
+scale) with numpy.random.default_rng(--seed), and evaluates every run on every base scenario of
+every draw under four conditions:
+
+  saturation = false  ideal torque source (no saturation, no motor model)
+  saturation = true   |tau| <= tau_max of the experiment's plant (and its motor model, if on)
+  disturbed  = false  parametric uncertainty only
+  disturbed  = true   plus the experiment's [disturbance] and [noise]; when the experiment
+                      declares no disturbance, a band-limited random torque with
+                      std (30 N, 10 N m) and a 2 Hz corner (about a tenth of what the saturated
+                      wheels can give), scaled by the draw's disturbance factor
+
+The four conditions of a draw share its plant, and the two disturbed ones share its signals, so
+every comparison is paired. --stress FILE (a TOML file with any of [uncertainty], [disturbance]
+and [noise]) replaces those sections of the experiment.
+
+Writes <results>/robustness.parquet atomically: one row per run x condition x draw x scenario
+with the SPEC §8 metrics, the draw's plant (m [kg], I [kg m^2], d [m], r [m], L [m]), the run's
+nominal fitness (recomputed on the experiment's fitness scenarios), is_best (the run of lowest
+nominal fitness for its controller) and success = (final_e_pos < --success-tol and not
+diverged). The same seed gives the same table, for any --n-jobs and backend.
+
+The default seed is the experiment's fitness.draw_seed + 1, so a robust-fitness GA is never
+scored on its own training draws.
+
+example:
+  twmr robustness --results results/thesis --draws 200 --n-jobs 2
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from twmr_core import GENE_NAMES, METRIC_NAMES, evaluate_batch, pack_scenarios
+
+from .cli import UserError
+from .config import ConfigError, Experiment, experiment_from_dict, tomllib
+from .storage import provenance, read_meta, write_table
+from .uncertainty import draw_plants, scenarios_for_draw
+
+RUNS_FILE = "runs.parquet"
+OUT_FILE = "robustness.parquet"
+BACKENDS = ("threading", "loky")
+# Used for the disturbed condition when the experiment declares no disturbance: a band-limited
+# random torque, about a tenth of the saturated actuators' 2 tau_max / r = 303 N and
+# 2 L tau_max / r = 100 N m.
+STUDY_DISTURBANCE = {"kind": "random", "std": [30.0, 10.0], "cutoff": 2.0}
+SUCCESS_TOL = 0.05  # [m]
+CHUNK_DRAWS = 8     # draws per task: about 1 s of kernel time per controller with 5 runs
+DRAW_FIELDS = ("m", "I", "d", "r", "L", "disturbance_scale")
+
+
+def add_arguments(p):
+    p.add_argument("--results", required=True, metavar="DIR",
+                   help="an experiment's results folder (with runs.parquet)")
+    p.add_argument("--draws", type=int, default=200, help="perturbed robots (default: 200)")
+    p.add_argument("--seed", type=int, default=None,
+                   help="seed of the draws (default: the experiment's fitness.draw_seed + 1)")
+    p.add_argument("--n-jobs", type=int, default=2, help="parallel workers (default: 2)")
+    p.add_argument("--backend", default="threading", choices=BACKENDS,
+                   help="joblib backend: threads (the kernel releases the GIL) or loky "
+                        "processes (default: threading)")
+    p.add_argument("--runs", default="all", choices=["all", "best"],
+                   help="evaluate every GA run, or only each controller's best (default: all)")
+    p.add_argument("--success-tol", type=float, default=SUCCESS_TOL, metavar="M",
+                   help="success: final e_pos below M [m] and not diverged (default: 0.05)")
+    p.add_argument("--stress", default=None, metavar="FILE",
+                   help="TOML with [uncertainty], [disturbance] and/or [noise] replacing the "
+                        "experiment's")
+    p.add_argument("--out", default=None, metavar="FILE",
+                   help="output Parquet (default: <results>/robustness.parquet)")
+
+
+# --------------------------------------------------------------------------------------------
+# Inputs
+# --------------------------------------------------------------------------------------------
+
+
+def load_runs(results_dir: str | Path) -> tuple[Experiment, pd.DataFrame]:
+    """The experiment (from runs.parquet's metadata) and the runs table of a results folder.
+
+    Raises
+    ------
+    UserError — if the folder, the file, its config or a needed column is missing
+    """
+    results_dir = Path(results_dir)
+    path = results_dir / RUNS_FILE
+    if not results_dir.is_dir():
+        raise UserError(f"{results_dir}: no such results folder")
+    if not path.is_file():
+        raise UserError(f"{path}: no such file (run 'twmr tune' first)")
+    try:
+        meta = read_meta(path)
+        runs = pd.read_parquet(path)
+    except Exception as exc:  # a truncated or foreign file
+        raise UserError(f"{path}: cannot read as a twmr Parquet table: {exc}") from None
+    config = meta.get("config")
+    if not isinstance(config, dict):
+        raise UserError(f"{path}: no experiment config in its metadata")
+    try:
+        exp = experiment_from_dict(config, str(path))
+    except ConfigError as exc:
+        raise UserError(str(exc)) from None
+    for col in ("controller", "seed"):
+        if col not in runs.columns:
+            raise UserError(f"{path}: no column {col!r}")
+    if runs.empty:
+        raise UserError(f"{path}: has no runs")
+    if "run_id" not in runs.columns:
+        runs = runs.assign(run_id=[f"{c}-{s}" for c, s in zip(runs.controller, runs.seed,
+                                                              strict=True)])
+    for c in runs.controller.unique():
+        if c not in GENE_NAMES:
+            raise UserError(f"{path}: unknown controller {c!r}")
+        missing = [g for g in GENE_NAMES[c] if g not in runs.columns]
+        if missing:
+            raise UserError(f"{path}: no gene column {missing[0]!r} for {c}")
+        genes = runs.loc[runs.controller == c, list(GENE_NAMES[c])].to_numpy(float)
+        if not np.all(np.isfinite(genes)):
+            raise UserError(f"{path}: {c} has a non-finite gene")
+    return exp, runs.reset_index(drop=True)
+
+
+def apply_stress(exp: Experiment, path: str | Path) -> Experiment:
+    """``exp`` with the [uncertainty], [disturbance] and [noise] of a stress TOML file."""
+    p = Path(path)
+    try:
+        d = tomllib.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise UserError(f"{path}: no such stress file") from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise UserError(f"{path}: cannot read as TOML: {exc}") from None
+    allowed = ("uncertainty", "disturbance", "noise")
+    unknown = [k for k in d if k not in allowed]
+    if unknown:
+        raise UserError(f"{path}: unknown key {unknown[0]} (allowed: {', '.join(allowed)})")
+    try:
+        return experiment_from_dict({**exp.to_dict(), **d}, str(path))
+    except ConfigError as exc:
+        raise UserError(str(exc)) from None
+
+
+def conditions(exp: Experiment) -> dict:
+    """The experiment seen by each disturbance condition: {False: no disturbance and no noise,
+    True: the experiment's disturbance and noise (or :data:`STUDY_DISTURBANCE`)}."""
+    quiet = exp.with_overrides(disturbance={"kind": "none"}, noise={"std": [0.0] * 5})
+    loud = exp if exp.disturbance.kind != "none" else exp.with_overrides(
+        disturbance=dict(STUDY_DISTURBANCE))
+    return {False: quiet, True: loud}
+
+
+def actuator(plant, saturated: bool):
+    """The plant of a saturation condition: an ideal torque source, or the experiment's limits
+    (wheel-torque saturation at its tau_max, and its motor model if it has one)."""
+    if saturated:
+        return plant.replace(saturation=True)
+    return plant.replace(saturation=False, motor=False)
+
+
+def nominal_fitness(exp: Experiment, controller: str, genes: np.ndarray) -> np.ndarray:
+    """The GA's fitness of each gene row on the experiment's own fitness scenarios."""
+    met = evaluate_batch(controller, genes, exp.fitness_scenarios(), exp.nominal, exp.options)
+    return exp.aggregate(met)
+
+
+# --------------------------------------------------------------------------------------------
+# The study
+# --------------------------------------------------------------------------------------------
+
+
+def _evaluate(key, controller, genes, packed, nominal, options):
+    """One task (top level, picklable): metrics of a block of runs on a block of scenarios."""
+    return key, evaluate_batch(controller, genes, packed, nominal, options)
+
+
+def _tasks(exp, conds, genes, draws, seed, chunk):
+    """Tasks in a fixed order. Each disturbance condition consumes its own generator, seeded
+    alike, in the order of pipeline.uncertainty, so its plants are the same in both."""
+    from joblib import delayed
+
+    rngs = {c: np.random.default_rng(seed) for c in conds}
+    plants = {c: draw_plants(conds[c], rngs[c], draws) for c in conds}
+    base = exp.base_scenarios()
+    for k0 in range(0, draws, chunk):
+        for dist_on, cexp in conds.items():
+            scen = []
+            for dr in plants[dist_on][k0:k0 + chunk]:
+                scen.extend(scenarios_for_draw(cexp, dr, base, rngs[dist_on]))
+            packed = pack_scenarios(scen, exp.nominal)
+            for sat in (False, True):
+                pk = dataclasses.replace(packed, plants=np.stack(
+                    [actuator(sc.plant, sat).to_array() for sc in scen]))
+                for ctrl, g in genes.items():
+                    yield delayed(_evaluate)((k0, dist_on, sat, ctrl), ctrl, g, pk,
+                                             exp.nominal, exp.options)
+
+
+def study(exp: Experiment, runs: pd.DataFrame, draws: int, seed: int, n_jobs: int = 1,
+          backend: str = "threading", success_tol: float = SUCCESS_TOL,
+          only_best: bool = False, chunk: int = CHUNK_DRAWS) -> pd.DataFrame:
+    """Run the Monte Carlo study (see the module docstring) and return its table.
+
+    Parameters
+    ----------
+    exp : Experiment — supplies scenarios, nominal model, plant, options, [uncertainty],
+        [disturbance], [noise]
+    runs : DataFrame — columns controller, seed, run_id and each controller's genes
+    draws : int >= 1 — perturbed robots
+    seed : int >= 0
+    n_jobs : int >= 1; backend : 'threading' or 'loky' — the result does not depend on them
+    success_tol : float — final e_pos threshold of success [m]
+    only_best : bool — evaluate only each controller's best run (lowest nominal fitness)
+    chunk : int — draws per task
+
+    Returns
+    -------
+    DataFrame — one row per run x saturation x disturbed x draw x scenario, sorted in that order
+    """
+    from joblib import Parallel
+
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+    if not (math.isfinite(success_tol) and success_tol > 0):
+        raise ValueError(f"success_tol must be a finite number > 0, got {success_tol!r}")
+    ctrl_order = [c for c in exp.controllers if c in set(runs.controller)]
+    ctrl_order += [c for c in runs.controller.unique() if c not in ctrl_order]
+    run_info = []
+    genes = {}
+    for c in ctrl_order:
+        sub = runs[runs.controller == c]
+        g = np.ascontiguousarray(sub[list(GENE_NAMES[c])].to_numpy(float))
+        fit = nominal_fitness(exp, c, g)
+        best = int(np.argmin(fit))
+        keep = [best] if only_best else list(range(len(sub)))
+        genes[c] = g[keep]
+        for j in keep:
+            row = sub.iloc[j]
+            run_info.append({"controller": c, "run_id": row.run_id, "seed": row.seed,
+                             "is_best": j == best, "run_fitness": float(fit[j])})
+    conds = conditions(exp)
+    n_base = len(exp.scenarios)
+    names = [s.build().name for s in exp.scenarios]
+    draw_tab = pd.DataFrame([d.as_dict() for d in draw_plants(
+        conds[False], np.random.default_rng(seed), draws)]).set_index("draw")
+
+    tasks = _tasks(exp, conds, genes, draws, seed, chunk)
+    if n_jobs == 1:
+        results = [f(*a, **kw) for f, a, kw in tasks]
+    else:
+        results = Parallel(n_jobs=n_jobs, backend=backend)(tasks)
+
+    info = {c: [r for r in run_info if r["controller"] == c] for c in ctrl_order}
+    frames = []
+    for (k0, dist_on, sat, ctrl), met in results:
+        n_scen = met.shape[1]
+        k = k0 + np.arange(n_scen) // n_base
+        b = np.arange(n_scen) % n_base
+        for i, ri in enumerate(info[ctrl]):
+            df = pd.DataFrame(met[i], columns=list(METRIC_NAMES))
+            df.insert(0, "scenario", [names[j] for j in b])
+            df.insert(0, "scenario_index", b)
+            df.insert(0, "draw", k)
+            df.insert(0, "disturbed", dist_on)
+            df.insert(0, "saturation", sat)
+            for key in reversed(("controller", "run_id", "seed", "is_best", "run_fitness")):
+                df.insert(0, key, ri[key])
+            frames.append(df)
+    out = pd.concat(frames, ignore_index=True)
+    for f in DRAW_FIELDS:
+        out[f] = draw_tab[f].to_numpy()[out["draw"].to_numpy()]
+    out["diverged"] = out["diverged"] != 0
+    out["success"] = (out["final_e_pos"] < success_tol) & ~out["diverged"]
+    order = {c: i for i, c in enumerate(ctrl_order)}
+    run_pos = {(r["controller"], r["run_id"]): i for i, r in enumerate(run_info)}
+    out["_r"] = [run_pos[(c, r)] for c, r in zip(out.controller, out.run_id, strict=True)]
+    out["_c"] = out.controller.map(order)
+    out = out.sort_values(["_c", "_r", "saturation", "disturbed", "draw", "scenario_index"],
+                          kind="stable").drop(columns=["_c", "_r"]).reset_index(drop=True)
+    cols = (["controller", "run_id", "seed", "is_best", "run_fitness", "saturation", "disturbed",
+             "draw", "scenario_index", "scenario"] + list(DRAW_FIELDS) + list(METRIC_NAMES)
+            + ["success"])
+    return out[cols]
+
+
+def summarize(table: pd.DataFrame, best_only: bool = True) -> pd.DataFrame:
+    """Per controller and condition: runs, samples, success rate, divergence rate, and the
+    median and 90th percentile of RMS e_pos [m] and max |tau| [N m] (commanded)."""
+    t = table[table.is_best] if best_only else table
+    g = t.groupby(["controller", "saturation", "disturbed"], sort=False)
+    out = g.agg(n=("success", "size"), success_rate=("success", "mean"),
+                diverged_rate=("diverged", "mean"),
+                median_rms_e_pos=("rms_e_pos", "median"),
+                p90_rms_e_pos=("rms_e_pos", lambda x: float(np.quantile(x, 0.9))),
+                median_max_abs_tau=("max_abs_tau", "median"),
+                p90_max_abs_tau=("max_abs_tau", lambda x: float(np.quantile(x, 0.9))))
+    return out.reset_index()
+
+
+# --------------------------------------------------------------------------------------------
+# Command
+# --------------------------------------------------------------------------------------------
+
+
+def run(args) -> int:
+    if args.draws < 1:
+        raise UserError(f"--draws must be an integer >= 1, got {args.draws}")
+    if args.seed is not None and args.seed < 0:
+        raise UserError(f"--seed must be an integer >= 0, got {args.seed}")
+    if args.n_jobs < 1:
+        raise UserError(f"--n-jobs must be an integer >= 1, got {args.n_jobs}")
+    if not (math.isfinite(args.success_tol) and args.success_tol > 0):
+        raise UserError(f"--success-tol must be a finite number > 0, got {args.success_tol}")
+    exp, runs = load_runs(args.results)
+    if args.stress:
+        exp = apply_stress(exp, args.stress)
+    seed = exp.fitness.draw_seed + 1 if args.seed is None else args.seed
+    if exp.fitness.robust != "none" and seed == exp.fitness.draw_seed:
+        print(f"twmr robustness: note: seed {seed} is the GA's fitness.draw_seed: the first "
+              f"{exp.fitness.draws} draws are the ones the gains were tuned on", file=sys.stderr)
+    out_path = Path(args.out) if args.out else Path(args.results) / OUT_FILE
+    t0 = time.perf_counter()
+    table = study(exp, runs, args.draws, seed, n_jobs=args.n_jobs, backend=args.backend,
+                  success_tol=args.success_tol, only_best=args.runs == "best")
+    elapsed = time.perf_counter() - t0
+    conds = conditions(exp)
+    meta = provenance(exp.to_dict(), robustness={
+        "draws": args.draws, "seed": seed, "runs": args.runs, "success_tol": args.success_tol,
+        "stress": args.stress, "results": str(args.results),
+        "disturbed_condition": {"disturbance": conds[True].disturbance.as_dict(),
+                                "noise": conds[True].noise.as_dict()},
+        "saturation_condition": {"tau_max": exp.plant.tau_max, "motor": exp.plant.motor},
+        "gains": _gains_meta(runs),
+        "elapsed_s": round(elapsed, 3), "n_jobs": args.n_jobs, "backend": args.backend})
+    write_table(table, out_path, meta)
+    summ = summarize(table)
+    with pd.option_context("display.width", 120, "display.max_columns", 20):
+        print(summ.to_string(index=False, float_format=lambda x: f"{x:.4g}"))
+    print(f"wrote {out_path} ({len(table)} rows, {elapsed:.1f} s)")
+    return 0
+
+
+def _gains_meta(runs: pd.DataFrame) -> dict:
+    out = {}
+    for _, r in runs.iterrows():
+        out[str(r.run_id)] = {"controller": r.controller,
+                              "genes": [float(r[g]) for g in GENE_NAMES[r.controller]]}
+    return out
