@@ -468,3 +468,77 @@ def test_robustness_stress_file_replaces_the_uncertainty(tmp_path):
 
     with pytest.raises(UserError, match="unknown key ga"):
         apply_stress(exp, f)
+
+
+# --------------------------------------------------------------------------------------------
+# Robust fitness, end to end: twmr tune on a tiny config, then the numbers rebuilt by hand
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("mode", ["mean", "worst"])
+def test_robust_fitness_end_to_end(tmp_path, mode):
+    import pandas as pd
+
+    from pipeline.cli import main
+    from pipeline.robustness import load_runs
+    from twmr_core import GENE_NAMES
+
+    cfg = tmp_path / "tinyrob.toml"
+    cfg.write_text(f"""
+name = "tinyrob"
+controllers = ["kanayama"]
+seeds = [3]
+[[scenarios]]
+trajectory = "line"
+q0 = [0.5, -0.5, 0.0]
+T = 0.5
+[[scenarios]]
+trajectory = "eight"
+q0 = [0.0, 0.3, 0.0]
+T = 0.5
+[robot.plant]
+saturation = true
+[controller]
+anti_windup = "clamp"
+[ga]
+population = 4
+generations = 2
+[fitness]
+robust = "{mode}"
+draws = 3
+draw_seed = 7
+[uncertainty]
+m = [0.5, 1.5]
+d = [0.0, 0.2]
+""")
+    assert main(["tune", "--config", str(cfg), "--out", str(tmp_path / "res"), "--n-jobs", "1",
+                 "--no-progress"]) == 0
+    exp, runs = load_runs(tmp_path / "res" / "tinyrob")
+    assert exp.fitness.robust == mode and exp.plant.saturation
+    genes = runs.loc[0, list(GENE_NAMES["kanayama"])].to_numpy(float)
+
+    # rebuild the draws independently: one uniform (draws, 6) call, then scale the nominal
+    rng = np.random.default_rng(7)
+    u = exp.uncertainty
+    lo, hi = np.array([u.m, u.I, u.d, u.r, u.L, u.disturbance]).T
+    x = rng.uniform(lo, hi, size=(3, 6))
+    per_draw = []
+    for fm, fi, d, fr, fl, _ in x:
+        plant = RobotParams(m=120 * fm, I=15.0656 * fi, d=d, r=0.135 * fr, L=0.33 * fl,
+                            saturation=True)
+        itae = [simulate("kanayama", genes, Scenario(s.trajectory, s.q0, T=s.T, plant=plant),
+                         options=exp.options).metrics["itae"] for s in exp.scenarios]
+        per_draw.append(sum(itae))
+    expect = np.mean(per_draw) if mode == "mean" else np.max(per_draw)
+    assert runs.loc[0, "best_fitness"] == pytest.approx(expect, rel=1e-12)
+    # and it is a different number from the nominal plant's fitness
+    nominal = sum(simulate("kanayama", genes, Scenario(s.trajectory, s.q0, T=s.T,
+                                                         plant=exp.plant),
+                           options=exp.options).metrics["itae"] for s in exp.scenarios)
+    assert abs(nominal - expect) > 1e-6 * expect
+    # twmr robustness scores the run with the same robust fitness
+    from pipeline.robustness import nominal_fitness
+
+    assert nominal_fitness(exp, "kanayama", genes[None, :])[0] == pytest.approx(expect, rel=1e-12)
+    ev = pd.read_parquet(tmp_path / "res" / "tinyrob" / "evaluations.parquet")
+    assert ev.fitness.min() == pytest.approx(runs.loc[0, "best_fitness"], rel=1e-12)
