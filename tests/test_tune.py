@@ -1,0 +1,251 @@
+"""`twmr tune` end to end on a tiny experiment: the Parquet tables and their metadata, resume,
+the Dask backend, and bad input (one message, exit 2, nothing written)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline import cli
+from pipeline.config import experiment_from_dict, load_experiment
+from pipeline.storage import read_meta
+from pipeline.tune import (
+    ALL_GENES,
+    EVALUATIONS_COLUMNS,
+    GENERATIONS_COLUMNS,
+    METRICS_COLUMNS,
+    RUNS_COLUMNS,
+    TABLES,
+    TRAJECTORY_COLUMNS,
+    run_key,
+)
+from twmr_core import PUBLIC_COLUMNS
+from twmr_core.params import GENE_NAMES
+
+TINY = """
+name = "tiny"
+controllers = ["afsmc", "smc"]
+seeds = [1, 2]
+[[scenarios]]
+trajectory = "line"
+q0 = [2.0, 1.0, 1.5707963267948966]
+T = 0.5
+[[scenarios]]
+trajectory = "eight"
+q0 = [1.0, 2.0, 1.5707963267948966]
+T = 0.4
+[ga]
+population = 6
+generations = 3
+"""
+
+
+@pytest.fixture
+def tiny_toml(tmp_path):
+    p = tmp_path / "tiny.toml"
+    p.write_text(TINY)
+    return p
+
+
+def _tune(config, out, *extra):
+    return cli.main(["tune", "--config", str(config), "--out", str(out), "--no-progress",
+                     *extra])
+
+
+def _read(out):
+    return {t: pd.read_parquet(Path(out) / "tiny" / f"{t}.parquet") for t in TABLES}
+
+
+def _stable(tables):
+    """The tables without the wall-clock column."""
+    out = dict(tables)
+    out["runs"] = tables["runs"].drop(columns=["wall_s"])
+    return out
+
+
+def _assert_tables_equal(a, b):
+    for t in TABLES:
+        pd.testing.assert_frame_equal(_stable(a)[t], _stable(b)[t], check_exact=True)
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    d = tmp_path_factory.mktemp("tune")
+    cfg = d / "tiny.toml"
+    cfg.write_text(TINY)
+    out = d / "results"
+    assert _tune(cfg, out, "--n-jobs", "1") == 0
+    return cfg, out, _read(out)
+
+
+def test_tables_have_the_listed_schemas(tiny_run):
+    cfg, out, t = tiny_run
+    assert tuple(t["runs"].columns) == RUNS_COLUMNS
+    assert tuple(t["generations"].columns) == GENERATIONS_COLUMNS
+    assert tuple(t["evaluations"].columns) == EVALUATIONS_COLUMNS
+    assert tuple(t["metrics"].columns) == METRICS_COLUMNS
+    assert tuple(t["trajectories"].columns) == TRAJECTORY_COLUMNS
+    # the columns issue 3 asks for, by name
+    for col in ("run_id", "experiment", "controller", "seed", "config_hash", "best_fitness",
+                "lambda1", "kd2", "n_evaluations", "wall_s", "finished", "crossover",
+                "cx_prob", "mutation", "mut_prob", "elite"):
+        assert col in t["runs"].columns
+    assert set(t["trajectories"].columns) >= set(PUBLIC_COLUMNS)
+    runs = t["runs"]
+    assert runs["seed"].dtype == np.int64 and runs["finished"].dtype == bool
+    assert t["evaluations"]["diverged"].dtype == bool
+    assert t["evaluations"]["gen"].dtype == np.int64
+
+
+def test_tables_are_consistent(tiny_run):
+    cfg, out, t = tiny_run
+    exp = load_experiment(cfg)
+    runs, gens, ev, met, traj = (t[k] for k in TABLES)
+    assert sorted(runs["run_id"]) == ["afsmc-s1", "afsmc-s2", "smc-s1", "smc-s2"]
+    assert runs["finished"].all() and (runs["generations_done"] == 3).all()
+    assert (runs["wall_s"] > 0).all()
+    assert (runs["config_hash"] == exp.config_hash()).all()
+    assert len(gens) == 4 * 4  # generations 0..3 per run
+    assert len(met) == 4 * 2
+    n_rows = {s.name: s.n + 1 for s in exp.scenarios}
+    for rid, r in runs.set_index("run_id").iterrows():
+        e = ev[ev["run_id"] == rid]
+        assert len(e) == r["n_evaluations"]
+        assert r["best_fitness"] == e["fitness"].min()
+        names = GENE_NAMES[r["controller"]]
+        best = e.loc[e["fitness"].idxmin(), list(names)].to_numpy(float)
+        np.testing.assert_array_equal(best, r[list(names)].to_numpy(float))
+        assert r[[g for g in ALL_GENES if g not in names]].isna().all()
+        lo, hi = exp.bounds_array(r["controller"]).T
+        x = e[list(names)].to_numpy(float)
+        assert (x >= lo).all() and (x <= hi).all()
+        assert gens[gens["run_id"] == rid]["nevals"].sum() == r["n_evaluations"]
+        # the metrics table (logged simulate runs) reproduces the GA's fitness (batch kernel)
+        m = met[met["run_id"] == rid]
+        if not m["diverged"].any():
+            assert m["itae"].sum() == pytest.approx(r["best_fitness"], rel=1e-12)
+            for sc, k in n_rows.items():
+                assert (traj[(traj["run_id"] == rid) & (traj["scenario"] == sc)].shape[0]
+                        == k)
+
+
+def test_metadata_holds_config_and_provenance(tiny_run):
+    cfg, out, t = tiny_run
+    exp = load_experiment(cfg)
+    for name in TABLES:
+        meta = read_meta(Path(out) / "tiny" / f"{name}.parquet")
+        assert meta["table"] == name
+        # the stored config rebuilds the same experiment (non-finite floats are stored as text)
+        again = experiment_from_dict(meta["config"], "meta")
+        assert again == exp and again.config_hash() == exp.config_hash()
+        assert meta["config_hash"] == exp.config_hash()
+        assert meta["operators"] == exp.ga.as_dict()
+        assert "git_commit" in meta and "numpy" in meta["versions"]
+        assert "deap" in meta["versions"]
+        assert set(meta["reference_fitness"]) == {"afsmc", "smc"}
+
+
+def test_summary_is_printed(tiny_run, tiny_toml, tmp_path, capsys):
+    assert _tune(tiny_toml, tmp_path / "r", "--n-jobs", "1", "--controllers", "afsmc",
+                 "--seeds", "2") == 0
+    text = capsys.readouterr().out
+    assert "median_best" in text and "thesis_gains" in text and "afsmc (seed 2):" in text
+    runs = pd.read_parquet(tmp_path / "r" / "tiny" / "runs.parquet")
+    assert runs["run_id"].tolist() == ["afsmc-s2"]
+    # the same run as in the full batch: runs do not depend on the other seeds/controllers
+    _, _, full = tiny_run
+    want = full["runs"].set_index("run_id").loc["afsmc-s2", "best_fitness"]
+    assert runs["best_fitness"].iloc[0] == want
+
+
+def test_n_jobs_2_gives_the_same_tables(tiny_run, tmp_path):
+    cfg, out, ref = tiny_run
+    assert _tune(cfg, tmp_path, "--n-jobs", "2") == 0
+    _assert_tables_equal(ref, _read(tmp_path))
+
+
+def test_resume_after_interruption_gives_the_uninterrupted_tables(tiny_run, tmp_path):
+    cfg, out, ref = tiny_run
+    assert _tune(cfg, tmp_path, "--n-jobs", "1", "--stop-after", "1") == 0
+    part = _read(tmp_path)
+    assert not part["runs"]["finished"].any()
+    assert (part["runs"]["generations_done"] == 1).all()
+    assert len(part["generations"]) == 4 * 2
+    assert _tune(cfg, tmp_path, "--n-jobs", "1", "--resume") == 0
+    _assert_tables_equal(ref, _read(tmp_path))
+
+
+def test_resume_refuses_a_changed_config(tiny_run, tmp_path, capsys):
+    cfg, out, ref = tiny_run
+    assert _tune(cfg, tmp_path, "--n-jobs", "1", "--stop-after", "1", "--seeds", "1") == 0
+    changed = tmp_path / "tiny.toml"
+    changed.write_text(TINY.replace("population = 6", "population = 8"))
+    with pytest.raises(SystemExit) as info:
+        _tune(changed, tmp_path, "--n-jobs", "1", "--resume", "--seeds", "1")
+    assert info.value.code == 2
+    assert "another run or config" in capsys.readouterr().err
+
+
+def test_run_key_ignores_seed_list_only():
+    exp = experiment_from_dict({"seeds": [1, 2]})
+    assert run_key(exp) == run_key(exp.with_overrides(seeds=[5]))
+    assert run_key(exp) != run_key(exp.with_overrides(ga={**exp.to_dict()["ga"],
+                                                          "elite": 1}))
+
+
+def test_dask_backend_gives_the_loky_tables(tiny_run, tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    cfg, out, ref = tiny_run
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  dashboard_address=None) as cluster:
+        assert _tune(cfg, tmp_path, "--backend", "dask", "--scheduler",
+                     cluster.scheduler_address) == 0
+    _assert_tables_equal(ref, _read(tmp_path))
+
+
+@pytest.mark.parametrize("edit, args, message", [
+    ("population = 6", (), "ga.population must be an integer >= 2, got 1"),
+    ("", ("--n-jobs", "0"), "--n-jobs must be an integer >= 1"),
+    ("", ("--backend", "dask"), "--backend dask needs --scheduler"),
+    ("", ("--scheduler", "tcp://x:1"), "--scheduler is only used with --backend dask"),
+    ("", ("--seeds", "-3"), "seeds[0] must be an integer >= 0"),
+    ("", ("--controllers", "pid"), "controllers[0] must be one of"),
+    ("[ga]", (), "unknown key ga.bogus"),
+])
+def test_bad_input_one_message_exit_2_nothing_written(tmp_path, capsys, edit, args, message):
+    text = TINY
+    if edit == "population = 6":
+        text = TINY.replace(edit, "population = 1")
+    elif edit == "[ga]":
+        text = TINY.replace(edit, "[ga]\nbogus = 1")
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(text)
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as info:
+        _tune(cfg, out, *args)
+    assert info.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and err.count("\n") == 0
+    assert not out.exists()
+
+
+def test_missing_config_file(tmp_path, capsys):
+    with pytest.raises(SystemExit) as info:
+        _tune(tmp_path / "nope.toml", tmp_path / "out")
+    assert info.value.code == 2
+    assert "nope.toml: no such experiment file" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_cli_defaults_match_the_makefile():
+    parser = cli.build_parser(available={"tune"})
+    args = parser.parse_args(["tune", "--config", "experiments/thesis.toml"])
+    assert (args.n_jobs, args.backend, args.out, args.resume) == (2, "loky", "results", False)
+
+
+def test_all_gene_columns_cover_every_controller():
+    for names in GENE_NAMES.values():
+        assert set(names) <= set(ALL_GENES)
