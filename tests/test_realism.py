@@ -542,3 +542,60 @@ d = [0.0, 0.2]
     assert nominal_fitness(exp, "kanayama", genes[None, :])[0] == pytest.approx(expect, rel=1e-12)
     ev = pd.read_parquet(tmp_path / "res" / "tinyrob" / "evaluations.parquet")
     assert ev.fitness.min() == pytest.approx(runs.loc[0, "best_fitness"], rel=1e-12)
+
+
+# --------------------------------------------------------------------------------------------
+# The robustness section of the report
+# --------------------------------------------------------------------------------------------
+
+
+def test_robustness_section_writes_figures_tables_and_claims(tmp_path):
+    from pipeline.cli import main
+    from pipeline.report_robustness import robustness_section
+
+    folder = _results(tmp_path, {**TINY, "controllers": ["afsmc", "smc", "kanayama"]})
+    assert main(["robustness", "--results", str(folder), "--draws", "3", "--n-jobs", "1"]) == 0
+    out = tmp_path / "report"
+    md = robustness_section(tmp_path, out)
+    assert "### Experiment `tiny`" in md
+    for claim in ("*Robust to uncertainty*", "*Robust to disturbances*", "*Better than SMC*"):
+        assert sum(line.startswith(f"- {claim}") for line in md.splitlines()) == 1
+    pngs = sorted(p.name for p in (out / "figures").glob("*.png"))
+    assert pngs == ["robustness_tiny_max_tau.png", "robustness_tiny_rms_e_pos.png",
+                    "robustness_tiny_success.png"]
+    for p in (out / "figures").glob("*.png"):
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000
+        assert f"]({p.relative_to(out).as_posix()})" in md
+    import pandas as pd
+
+    summ = pd.read_csv(out / "tables" / "robustness_tiny_summary.csv")
+    assert len(summ) == 3 * 4 and summ.success_rate.between(0, 1).all()
+    # every Markdown table row has as many cells as the header (no stray '|')
+    rows = [line for line in md.splitlines() if line.startswith("| ")]
+    ncell = {len(line.replace("\\|", "").split("|")) for line in rows}
+    assert len(ncell) == 1
+    assert robustness_section(tmp_path / "empty", out).startswith("No robustness results")
+
+
+def _fake_best(afsmc_ok, smc_ok, afsmc_err, smc_err, n=20):
+    import pandas as pd
+
+    rows = []
+    for c, ok, err in (("afsmc", afsmc_ok, afsmc_err), ("smc", smc_ok, smc_err)):
+        for sat in (False, True):
+            for dist_on in (False, True):
+                for k in range(n):
+                    rows.append({"controller": c, "saturation": sat, "disturbed": dist_on,
+                                 "draw": k, "scenario_index": 0, "success": k < ok * n,
+                                 "diverged": False, "rms_e_pos": err * (1 + 0.01 * k)})
+    return pd.DataFrame(rows)
+
+
+def test_claim_verdicts_follow_the_stated_criteria():
+    from pipeline.report_robustness import claims
+
+    good = claims(_fake_best(1.0, 0.5, 0.1, 0.2), 20.45)
+    assert all("**supported**" in s and "not supported" not in s for s in good)
+    bad = claims(_fake_best(0.5, 0.9, 0.3, 0.2), 20.45)
+    assert all("**not supported**" in s for s in bad)
+    assert "95 %" not in bad[0] and "50 %" in bad[0]
