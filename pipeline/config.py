@@ -130,6 +130,11 @@ class GASettings:
     mut_eta : float — polynomial-mutation distribution index [-]
     mut_sigma : float — Gaussian step as a fraction of the gene's range [-]
     elite : int — best-ever individuals copied unchanged into every generation (hall of fame)
+
+    The defaults were picked for a 30 x 30 budget on the thesis fitness: with SBX eta 2 and
+    polynomial eta 5 (wide steps) the median best ITAE over seeds 1-3 and 11-13 was 0.58 / 0.54
+    (AFSMC) and 28.4 / 28.6 (SMC), against 0.92 and 42.7 with eta 10 / 15 (seeds 1-3); a
+    mutation probability of 1, a tournament of 2 or blend + Gaussian operators were no better.
     """
 
     population: int = 30
@@ -138,12 +143,12 @@ class GASettings:
     tournsize: int = 3
     crossover: str = "sbx"
     cx_prob: float = 0.9
-    cx_eta: float = 10.0
+    cx_eta: float = 2.0
     cx_alpha: float = 0.3
     mutation: str = "polynomial"
     mut_prob: float = 0.5
     mut_indpb: float = 0.2
-    mut_eta: float = 15.0
+    mut_eta: float = 5.0
     mut_sigma: float = 0.1
     elite: int = 2
 
