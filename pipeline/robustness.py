@@ -322,6 +322,9 @@ def run(args) -> int:
     if not (math.isfinite(args.success_tol) and args.success_tol > 0):
         raise UserError(f"--success-tol must be a finite number > 0, got {args.success_tol}")
     exp, runs = load_runs(args.results)
+    if "finished" in runs.columns and not runs.finished.all():
+        print(f"twmr robustness: note: {int((~runs.finished).sum())} run(s) did not finish all "
+              f"generations; their best-so-far gains are evaluated", file=sys.stderr)
     if args.stress:
         exp = apply_stress(exp, args.stress)
     seed = exp.fitness.draw_seed + 1 if args.seed is None else args.seed
