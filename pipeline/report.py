@@ -1,8 +1,10 @@
 """Build the report: report/README.md with tables (each also as CSV) and PNG figures.
 
 Reads the tune results under --results (results/<experiment>/{runs,generations,metrics,
-trajectories}.parquet). When there are none, it first runs `twmr tune` with --config (the thesis
-experiment by default) into --results, unless --no-tune is given.
+trajectories}.parquet). When the main experiment (--config, the thesis's by default) has no
+results there yet, it first runs `twmr tune --config FILE --out RESULTS`, unless --no-tune is
+given. The main experiment's best AFSMC run fills the tracking table; every experiment found
+is reported in the GA, feasibility and figure sections.
 
 Beside the GA results, the report re-simulates the thesis's own gains (Tables 5.1, 5.2) and the
 tuned gains on the experiment's scenarios, sets the numbers the thesis reports (SPEC §10) against
@@ -96,12 +98,12 @@ def add_arguments(p):
                         "(default: results)")
     p.add_argument("--out", default="report", help="output folder (default: report)")
     p.add_argument("--config", default=DEFAULT_CONFIG,
-                   help=f"experiment to tune first when --results holds none "
-                        f"(default: {DEFAULT_CONFIG})")
+                   help=f"the main experiment: tuned first when --results has no results for "
+                        f"it (default: {DEFAULT_CONFIG})")
     p.add_argument("--n-jobs", type=int, default=2,
                    help="workers for that tune run (default: 2)")
     p.add_argument("--no-tune", action="store_true",
-                   help="fail instead of tuning when --results holds no results")
+                   help="never tune: report what --results holds (fail if it holds nothing)")
 
 
 # --------------------------------------------------------------------------------------------
@@ -245,7 +247,7 @@ def fmt_fitness(v, penalty: float) -> str:
     if v is None or (isinstance(v, float) and math.isnan(v)):
         return "—"
     if float(v) >= 0.5 * penalty:
-        return f"{fmt(v, 2)} (≥ 1 diverged)"
+        return f"{fmt(v, 2)} (≥ penalty)"
     return fmt(v)
 
 
@@ -335,14 +337,15 @@ class Report:
         return "\n".join(self.parts)
 
 
-def _primary(experiments: list[Experiment]) -> tuple[Experiment | None, str]:
-    """The experiment and controller whose tuned gains the tracking table shows: the thesis's
-    experiment (named like the default config) if present, else the first; AFSMC (the thesis's
-    controller) if it was tuned there, else the first controller."""
+def _primary(experiments: list[Experiment], main: str | None = None
+             ) -> tuple[Experiment | None, str]:
+    """The experiment and controller whose tuned gains the tracking table shows: the main
+    experiment (default: named like the default config) if present, else the first; AFSMC (the
+    thesis's controller) if it was tuned there, else the first controller."""
     if not experiments:
         return None, "afsmc"
-    stem = Path(DEFAULT_CONFIG).stem
-    exp = next((e for e in experiments if e.name == stem), experiments[0])
+    main = main or Path(DEFAULT_CONFIG).stem
+    exp = next((e for e in experiments if e.name == main), experiments[0])
     ctrls = list(dict.fromkeys(exp.runs["controller"]))
     return exp, ("afsmc" if "afsmc" in ctrls else ctrls[0])
 
@@ -387,8 +390,9 @@ def section_tracking(rep: Report, setup: Setup, thesis_runs: dict, tuned: dict |
     T = setup.scenarios[0].T
     rep.h(2, "2. Tracking (Tables 5.3–5.6)")
     rep.p(f"{controller.upper()} on each scenario of the experiment (T = {T:g} s, "
-          f"dt = {setup.scenarios[0].dt * 1e3:g} ms). *thesis reported*: SPEC §10 / the "
-          f"thesis's tables and text (T = 5 s; '—' where the thesis gives no number); "
+          f"dt = {setup.scenarios[0].dt * 1e3:g} ms; {plant_text(setup)}). "
+          f"*thesis reported*: SPEC §10 / the thesis's tables and text (T = 5 s; '—' where "
+          f"the thesis gives no number); "
           f"the other two columns are simulated by this project. 'n/s': the error has not "
           f"settled (2 % of its peak or 1 mm) by the end of the run. max |τ| is the larger "
           f"commanded wheel torque.")
@@ -521,6 +525,17 @@ def section_notes(rep: Report, setup: Setup, thesis_runs: dict,
         e0 = math.hypot(ref[0] - s.q0[0], ref[1] - s.q0[1])
         th0 = abs(math.remainder(ref[2] - s.q0[2], 2 * math.pi))
         init.append(f"{s.name}: e_pos(0) = {e0:.3f} m, |e_θ(0)| = {th0:.3f} rad")
+    # RMS e_pos^2 = RMS e_x^2 + RMS e_y^2 holds exactly for one run (mean of e_x^2 + e_y^2)
+    cons = []
+    for (traj, q0), v in THESIS_REPORTED.items():
+        implied = math.hypot(v["rms_e_x"], v["rms_e_y"])
+        ux, uy, up = (_half_unit(v[k]) for k in ("rms_e_x", "rms_e_y", "rms_e_pos"))
+        lo = math.hypot(v["rms_e_x"] - ux, v["rms_e_y"] - uy) - up
+        hi = math.hypot(v["rms_e_x"] + ux, v["rms_e_y"] + uy) + up
+        verdict = "within rounding" if lo <= v["rms_e_pos"] <= hi else "**beyond rounding**"
+        cons.append(f"{v['source'].split(';')[0]} ({traj} from "
+                    f"[{', '.join(f'{q:.3g}' for q in q0)}]): √(e_x² + e_y²) = {implied:.4f} m "
+                    f"against e_pos = {v['rms_e_pos']} m, {verdict}")
     ts_text = THESIS_REPORTED[("eight", (1.0, 2.0, math.pi / 2))]["settling_time"]
     rep.p(f"The abstract's peak tracking error of {THESIS_ABSTRACT['peak_e_pos']:g} m cannot "
           "hold for the two offset starts, whose error at t = 0 is already far larger; nor can "
@@ -530,6 +545,9 @@ def section_notes(rep: Report, setup: Setup, thesis_runs: dict,
           f"{ts_text:g} s (§5.2.1.2) for the same settling time, and its figures run to 10 s "
           "while the stated stop time is 5 s. The project uses T = 5 s, and the settling time "
           "of SPEC §8 (first t after which e_pos stays within max(2 % of its peak, 1 mm)).")
+    rep.p("For one run, RMS e_pos² = RMS e_x² + RMS e_y² exactly. The thesis's tables, rounded "
+          "as printed, give: " + "; ".join(cons) + ". A gap beyond rounding means the columns "
+          "of that table cannot all come from the same run.")
     rep.h(3, "5.7 Other decisions without a measurable effect")
     rep.p("- Eight-shape reference (SPEC §3): Appendix A6 has `yRef = cos(t/10)` where ẏ_r was "
           "meant; the project uses the analytic derivatives of (5.2).\n"
@@ -543,9 +561,29 @@ def section_notes(rep: Report, setup: Setup, thesis_runs: dict,
           "in runs.parquet and in section 3.")
 
 
+def _half_unit(v: float) -> float:
+    """Half a unit in the last printed decimal of a number copied from the thesis."""
+    text = repr(float(v))
+    decimals = len(text.split(".")[1]) if "." in text and "e" not in text else 0
+    return 0.5 * 10.0 ** -decimals
+
+
 def _spec11_itae() -> float:
     sc = Scenario("eight", (1.0, 2.0, math.pi / 2), T=5.0, dt=1e-3)
     return simulate("afsmc", THESIS_GAINS["afsmc"], sc).metrics["itae"]
+
+
+def plant_text(setup: Setup) -> str:
+    """The plant's actuator in words, for table captions."""
+    pl = setup.plant
+    if not (pl.saturation or pl.motor):
+        return "ideal actuators (no torque limit, as in the thesis)"
+    parts = []
+    if pl.saturation:
+        parts.append(f"|τ| ≤ τ_max = {pl.tau_max:g} N m")
+    if pl.motor:
+        parts.append("DC motor model")
+    return (" and ".join(parts) + f" in the plant (anti-windup: {setup.options.anti_windup})")
 
 
 def _int_or_dash(v):
@@ -604,34 +642,54 @@ def section_feasibility(rep: Report, setup: Setup, sets: list[tuple[str, str, ob
 
     Parameters
     ----------
-    sets : [(label, controller, {scenario: SimResult})] — runs simulated here
-    tuned_rows : [{label, controller, scenario, max_abs_tau}] — from metrics.parquet
+    sets : [(label, controller, {scenario: SimResult})] — runs simulated here, on ``setup``
+    tuned_rows : [{gains, controller, scenario, plant limits τ, peak |τ| [N m], saturated share,
+        diverged}] — from metrics.parquet
     """
     tau_max = setup.plant.tau_max
     rows = []
     for label, ctrl, res in sets:
         for name, r in res.items():
+            m = r.metrics
             rows.append({"gains": label, "controller": ctrl, "scenario": name,
-                         "plant limits τ": setup.plant.saturation,
-                         "peak |τ| [N m]": r.metrics["max_abs_tau"],
-                         "diverged": bool(r.metrics["diverged"])})
+                         "plant limits τ": bool(r.params["plant"]["saturation"]),
+                         "peak |τ| [N m]": m["max_abs_tau"],
+                         "saturated share": m["saturated_samples"] / max(m["n_samples"], 1),
+                         "diverged": bool(m["diverged"])})
     rows += tuned_rows
     df = pd.DataFrame(rows)
     df["peak / τ_max"] = df["peak |τ| [N m]"] / tau_max
     df["feasible"] = df["peak |τ| [N m]"] <= tau_max
     rep.h(2, "4. Feasibility: peak wheel torque against τ_max")
     nfeas = int(df["feasible"].sum())
-    worst = df.loc[~df["diverged"], "peak / τ_max"]
-    rep.p(f"Table 3.1 limits each wheel to τ_max = {tau_max:g} N m (4 A through the gear). The "
-          f"thesis does not report torques. Of the {len(df)} runs below, {nfeas} stay within "
-          f"τ_max; the runs that do not diverge need up to {fmt(worst.max())} × τ_max"
-          f" (median {fmt(worst.median())} ×). With m = {setup.nominal.m:g} kg, the responses "
-          f"of Tables 5.3–5.6 are not reachable with the thesis's motors.")
-    rep.p("peak |τ| is the larger *commanded* wheel torque (before any limit), the torque the "
-          "control law asks for; where the plant limits τ, the applied torque is clipped to "
-          "τ_max. 'div.': the run diverged, and the number is its last finite demand.")
-    cells = df.assign(cell=[fmt(v) + (" (div.)" if d else "") for v, d in
-                            zip(df["peak |τ| [N m]"], df["diverged"], strict=True)])
+    t52 = df.loc[(df["gains"] == "Table 5.2") & ~df["diverged"], "peak / τ_max"]
+    tuned = df.loc[df["gains"].str.startswith("tuned") & ~df["diverged"], "peak / τ_max"]
+    txt = (f"Table 3.1 limits each wheel to τ_max = {tau_max:g} N m (4 A through the gear); the "
+           f"thesis reports no torque. {nfeas} of the {len(df)} runs below stay within τ_max. ")
+    if len(t52):
+        txt += (f"The Table 5.2 gains ask for {fmt(t52.min())}–{fmt(t52.max())} × τ_max on "
+                f"these scenarios")
+        if t52.min() > 1:
+            txt += (f": with m = {setup.nominal.m:g} kg the responses behind Tables 5.3–5.6 "
+                    f"need far more torque than the thesis's motors give (section 4.1 shows what "
+                    f"is left of them under the limit)")
+        txt += ". "
+    if len(tuned):
+        txt += (f"The tuned runs ask for {fmt(tuned.median())} × τ_max (median over runs and "
+                f"scenarios; range {fmt(tuned.min())}–{fmt(tuned.max())}).")
+    rep.p(txt)
+    rep.p("peak |τ| is the larger *commanded* wheel torque (before any limit), what the control "
+          "law asks for. Where the plant limits τ, the applied torque is clipped to τ_max and the "
+          "cell also gives the share of samples at the limit. 'div.': the run diverged; the "
+          "number is its last finite demand.")
+
+    def cell(v, d, lim, sh):
+        text = fmt(v) + (" (div.)" if d else "")
+        return text + (f" ({sh:.0%} sat.)" if lim and not d else "")
+
+    cells = df.assign(cell=[cell(*a) for a in zip(df["peak |τ| [N m]"], df["diverged"],
+                                                  df["plant limits τ"], df["saturated share"],
+                                                  strict=True)])
     pivot = cells.pivot(index=["gains", "controller", "plant limits τ"], columns="scenario",
                         values="cell")
     order = list(dict.fromkeys(df["scenario"]))
@@ -660,8 +718,10 @@ def section_saturation(rep: Report, setup: Setup, gain_sets: list[tuple[str, str
                              / max(r.metrics["n_samples"], 1),
                              "diverged": bool(r.metrics["diverged"])})
     df = pd.DataFrame(rows)
-    rep.p(f"Measured effect of the limit: the same gains with |τ| ≤ {tau_max:g} N m enforced "
-          f"in the plant (no anti-windup, and conditional integration):")
+    rep.h(3, "4.1 The same gains with the torque limit in the plant")
+    rep.p(f"Measured effect of the limit: the gains with |τ| ≤ {tau_max:g} N m enforced "
+          f"in the plant, without anti-windup and with conditional integration ('clamp'). "
+          f"'saturated share': samples with a wheel at the limit.")
     rep.table("saturation", df)
 
 
@@ -738,7 +798,8 @@ def section_controllers(rep: Report, experiments: list[Experiment], runs: pd.Dat
           + "/".join(sorted({e.setup.config.fitness.metric.upper() for e in experiments}))
           + " over its scenarios, SPEC §9) of each GA run: median, quartiles and interquartile "
           "range over seeds; 'thesis gains' is the same fitness of the Table 5.1/5.2 gains. "
-          f"A diverged scenario adds the penalty {pen:g}, shown as '≥ 1 diverged'.")
+          f"A diverged scenario adds the penalty {pen:g}; '≥ penalty' marks a fitness at that "
+          f"level (a diverged scenario, or commands that blew up behind a torque limit).")
     fcols = ("median", "q25", "q75", "IQR", "best", "worst", "thesis gains")
     formats = {c: (lambda v, p=pen: fmt_fitness(v, p)) for c in fcols}
     formats.update({"seeds": str, "thesis / median": _na_missing})
@@ -801,7 +862,7 @@ def _frames(res: dict) -> dict:
     return {name: r.to_pandas() for name, r in res.items()}
 
 
-def build_report(results: Path, out: Path, log=print) -> Path:
+def build_report(results: Path, out: Path, log=print, main: str | None = None) -> Path:
     """Write the whole report into ``out`` (replaced atomically-ish: built aside, then renamed).
 
     Parameters
@@ -809,6 +870,7 @@ def build_report(results: Path, out: Path, log=print) -> Path:
     results : folder with one subfolder per experiment
     out : the report folder
     log : callable taking one str, for progress
+    main : name of the main experiment (default: 'thesis'); see :func:`_primary`
 
     Returns
     -------
@@ -818,7 +880,7 @@ def build_report(results: Path, out: Path, log=print) -> Path:
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
     try:
-        _write(results, tmp, log)
+        _write(results, tmp, log, main)
         _swap(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -836,11 +898,11 @@ def _swap(tmp: Path, out: Path):
         os.replace(tmp, out)
 
 
-def _write(results: Path, out: Path, log):
+def _write(results: Path, out: Path, log, main: str | None):
     (out / "figures").mkdir(parents=True)
     (out / "data").mkdir()
     experiments = [load_experiment(p) for p in find_experiments(results)]
-    primary, ctrl = _primary(experiments)
+    primary, ctrl = _primary(experiments, main)
     setup = primary.setup if primary else Setup.from_config(None)
     rep = Report(out)
     tau_max = setup.plant.tau_max
@@ -898,7 +960,15 @@ def _write(results: Path, out: Path, log):
     if runs is not None:
         section_controllers(rep, experiments, runs, thesis_fitness)
 
-    sets = [("Table 5.2", "afsmc", thesis_af), ("Table 5.1", "smc", thesis_smc)]
+    # the thesis's gains as the thesis ran them: ideal actuators
+    ideal = {"saturation": False, "motor": False}
+    if setup.plant.saturation or setup.plant.motor:
+        ideal_setup = replace(setup, scenarios=tuple(
+            replace(sc, plant=sc.plant.replace(**ideal)) for sc in setup.scenarios))
+        sets = [("Table 5.2", "afsmc", simulate_set("afsmc", THESIS_GAINS["afsmc"], ideal_setup)),
+                ("Table 5.1", "smc", simulate_set("smc", THESIS_GAINS["smc"], ideal_setup))]
+    else:
+        sets = [("Table 5.2", "afsmc", thesis_af), ("Table 5.1", "smc", thesis_smc)]
     tuned_rows = []
     for exp in experiments:
         for _, run in exp.runs.iterrows():
@@ -908,6 +978,8 @@ def _write(results: Path, out: Path, log):
                                    "controller": run["controller"], "scenario": m["scenario"],
                                    "plant limits τ": exp.setup.plant.saturation,
                                    "peak |τ| [N m]": float(m["max_abs_tau"]),
+                                   "saturated share": float(m["saturated_samples"])
+                                   / max(float(m["n_samples"]), 1.0),
                                    "diverged": bool(m["diverged"])})
     section_feasibility(rep, setup, sets, tuned_rows)
     sat_sets = [("Table 5.2", "afsmc", THESIS_GAINS["afsmc"])]
@@ -922,7 +994,7 @@ def _write(results: Path, out: Path, log):
     if tuned_res is not None:
         others.insert(0, (tuned_label, tuned_res))
     _figures(rep, setup, ctrl, thesis_main, others, experiments, runs, thesis_fitness, tau_max)
-    _robustness(rep, results, experiments)
+    _robustness(rep, results)
     (out / "README.md").write_text(rep.text(), encoding="utf-8")
     (out / "headline.md").write_text(_headline_md(rep), encoding="utf-8")
     log(f"report: {len(rep.tables)} tables, {len(rep.figures)} figures")
@@ -951,7 +1023,7 @@ def _intro(results: Path, experiments: list[Experiment], setup: Setup) -> str:
                      f"git commit {meta.get('git_commit') or 'unknown'}")
     sc = setup.scenarios
     lines.append(f"- scenarios: {'; '.join(s.name for s in sc)} (T = {sc[0].T:g} s, "
-                 f"dt = {sc[0].dt * 1e3:g} ms)")
+                 f"dt = {sc[0].dt * 1e3:g} ms); plant: {plant_text(setup)}")
     lines.append("- contents: [1 gains](#1-gains-tables-51-52), "
                  "[2 tracking](#2-tracking-tables-5356), "
                  "[3 SMC vs AFSMC](#3-smc-against-afsmc-over-seeds), "
@@ -1045,17 +1117,21 @@ def _figures(rep: Report, setup, ctrl, thesis_runs, tuned_sets, experiments, run
         rep.p("No tune results: the GA figures are left out.")
 
 
-def _robustness(rep: Report, results: Path, experiments: list[Experiment]):
-    if not any((e.path / "robustness.parquet").exists() for e in experiments):
-        return
+def _robustness(rep: Report, results: Path):
+    """Section 7 from `twmr robustness` (pipeline.report_robustness), when its table exists."""
     try:
         mod = importlib.import_module("pipeline.report_robustness")
     except ModuleNotFoundError as exc:
         if exc.name == "pipeline.report_robustness":
             return
         raise
+    if not mod.find_tables(results):
+        return
     rep.h(2, "7. Robustness")
     rep.p(mod.robustness_section(results, rep.out))
+    rep.figures += [p.relative_to(rep.out).as_posix()
+                    for p in sorted((rep.out / "figures").glob("*.png"))
+                    if p.relative_to(rep.out).as_posix() not in rep.figures]
 
 
 # --------------------------------------------------------------------------------------------
@@ -1077,18 +1153,31 @@ def _tune_first(config: str, results: Path, n_jobs: int):
         raise UserError(f"twmr tune failed (exit status {rc}); no report written")
 
 
+def _config_name(config: str) -> str | None:
+    """The experiment name of --config, or None when the file does not exist."""
+    from .config import load_experiment
+
+    return load_experiment(config).name if Path(config).exists() else None
+
+
 def run(args) -> int:
     results, out = Path(args.results), Path(args.out)
     if out.resolve() == results.resolve():
         raise UserError("--out must differ from --results")
-    if not find_experiments(results):
+    found = find_experiments(results)
+    name = _config_name(args.config)
+    missing = name is not None and not (results / name / "runs.parquet").exists()
+    if not found or missing:
         if args.no_tune:
-            raise UserError(f"no tune results under {results} (no */runs.parquet): run "
-                            "twmr tune first, or drop --no-tune")
-        _tune_first(args.config, results, args.n_jobs)
-        if not find_experiments(results):
-            raise UserError(f"twmr tune wrote no results under {results}")
-    build_report(results, out, log=lambda s: print(s, file=sys.stderr))
+            if not found:
+                raise UserError(f"no tune results under {results} (no */runs.parquet): run "
+                                "twmr tune first, or drop --no-tune")
+            print(f"twmr report: {results / name} has no results (--no-tune): reporting "
+                  f"{', '.join(p.name for p in found)} only", file=sys.stderr)
+        else:
+            _tune_first(args.config, results, args.n_jobs)
+            if not find_experiments(results):
+                raise UserError(f"twmr tune wrote no results under {results}")
+    build_report(results, out, log=lambda s: print(s, file=sys.stderr), main=name)
     print(f"wrote {out / 'README.md'}")
     return 0
-

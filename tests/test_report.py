@@ -213,3 +213,18 @@ def test_formatting_helpers():
         assert vals["rms_e_pos"] >= max(vals["rms_e_x"], vals["rms_e_y"])
         assert vals["rms_e_pos"] ** 2 == pytest.approx(vals["rms_e_x"] ** 2 + vals["rms_e_y"] ** 2,
                                                        rel=0.1)
+
+
+def test_robustness_section_when_its_table_exists(built, tmp_path):
+    results = tmp_path / "results"
+    shutil.copytree(built / "results", results)
+    assert cli.main(["robustness", "--results", str(results / "tiny"), "--draws", "2",
+                     "--n-jobs", "1"]) == 0
+    out = report.build_report(results, tmp_path / "report", log=lambda s: None)
+    text = (out / "README.md").read_text()
+    assert "## 7. Robustness" in text
+    figs = set(re.findall(r"\]\((figures/[^)]+\.png)\)", text))
+    assert len(figs) > len(EXPECTED_FIGURES)
+    assert all((out / f).is_file() for f in figs)
+    # without the table there is no such section (the main fixture's report)
+    assert "## 7. Robustness" not in (built / "report" / "README.md").read_text()
