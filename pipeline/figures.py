@@ -83,30 +83,37 @@ def _figure_legend(fig, ax, bottom: float):
 
 def errors(runs: Mapping[str, pd.DataFrame], title: str, path: Path,
            zoom: float | None = 1.0) -> Path:
-    """e_x, e_y, e_theta and e_pos against time (Figs 5.3, 5.10, 5.15), full horizon; with
-    ``zoom`` an inset on e_pos shows the first ``zoom`` seconds."""
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6.2), sharex=True)
+    """e_x, e_y, e_theta and e_pos against time (Figs 5.3, 5.10, 5.15) over the full horizon,
+    plus e_pos over the first ``zoom`` seconds and e_pos on a log scale (the residual error)."""
+    fig, axes = plt.subplots(2, 3, figsize=(13, 6.4))
     col = colours(list(runs))
     spec = (("e_x", "e_x [m]"), ("e_y", "e_y [m]"), ("e_theta", "e_θ [rad]"),
             ("e_pos", "e_pos [m]"))
-    for ax, (c, lab) in zip(axes.flat, spec, strict=True):
+    for ax, (c, lab) in zip(axes.flat, spec, strict=False):
         for name, df in runs.items():
             ax.plot(df["t"], df[c], color=col[name], lw=1.2, label=name)
         ax.axhline(0.0, color="grey", lw=0.6)
         ax.set_ylabel(lab)
+    t_end = max(float(df["t"].iloc[-1]) for df in runs.values())
+    zoom = t_end if zoom is None else min(zoom, t_end)
+    ax = axes[1, 1]
+    for name, df in runs.items():
+        sel = df["t"] <= zoom
+        ax.plot(df["t"][sel], df["e_pos"][sel], color=col[name], lw=1.2)
+    ax.set_ylabel("e_pos [m]")
+    ax.set_title(f"e_pos, first {zoom:g} s", fontsize=9)
+    ax = axes[1, 2]
+    for name, df in runs.items():
+        ax.plot(df["t"], np.maximum(df["e_pos"], 1e-6), color=col[name], lw=1.2)
+    ax.set_yscale("log")
+    ax.set_ylabel("e_pos [m] (log scale)")
+    ax.set_title("e_pos, log scale (floored at 1 µm)", fontsize=9)
+    for ax in axes.flat:
         ax.grid(alpha=0.3)
     for ax in axes[1]:
         ax.set_xlabel("t [s]")
-    t_end = max(float(df["t"].iloc[-1]) for df in runs.values())
-    if zoom is not None and t_end > 2 * zoom:
-        ax = axes[1, 1]
-        ins = ax.inset_axes([0.45, 0.42, 0.52, 0.53])
-        for name, df in runs.items():
-            sel = df["t"] <= zoom
-            ins.plot(df["t"][sel], df["e_pos"][sel], color=col[name], lw=1.0)
-        ins.set_title(f"first {zoom:g} s", fontsize=7)
-        ins.tick_params(labelsize=7)
-        ins.grid(alpha=0.3)
+    for ax in axes[0]:
+        ax.set_xlabel("t [s]")
     fig.suptitle(title, fontsize=10)
     _figure_legend(fig, axes[0, 0], 0.05)
     return _save(fig, path)
@@ -282,7 +289,7 @@ def convergence(gens: pd.DataFrame, path: Path, reference: Mapping[str, float] |
             if np.isfinite(r) and r < 0.5 * penalty:
                 ax.axhline(r, color="tab:red", ls="--", lw=1.2, label="thesis gains")
             else:
-                ax.text(0.02, 0.03, "thesis gains diverge (penalty fitness)",
+                ax.text(0.02, 0.03, "thesis gains: fitness ≥ penalty (diverged)",
                         transform=ax.transAxes, fontsize=8, color="tab:red")
         ax.set_yscale("log")
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
@@ -340,7 +347,7 @@ def fitness_box(best: pd.DataFrame, path: Path, reference: Mapping[str, float] |
             labelled = True
         else:
             ax.plot([i - 0.3, i + 0.3], [ceil] * 2, color="tab:red", ls="--", lw=1.3)
-            ax.annotate("thesis gains diverge", (i, ceil * 1.15), ha="center", va="bottom",
+            ax.annotate("thesis gains: ≥ penalty", (i, ceil * 1.15), ha="center", va="bottom",
                         fontsize=7, color="tab:red")
     pos = allv[allv > 0]
     if pos.size and (ceil / pos.min() > 20 or np.any(allv >= 0.5 * penalty)):

@@ -157,8 +157,8 @@ class Experiment:
     runs: pd.DataFrame
     generations: pd.DataFrame
     metrics: pd.DataFrame
-    trajectories: pd.DataFrame
     setup: Setup
+    left_out: list = field(default_factory=list)
 
 
 def find_experiments(results: Path) -> list[Path]:
@@ -169,13 +169,21 @@ def find_experiments(results: Path) -> list[Path]:
 
 
 def load_experiment(path: Path) -> Experiment:
+    """Read an experiment's tables and rebuild its setup from the stored config.
+
+    Only finished runs with metrics on every scenario are kept (a tune still running, or one
+    interrupted, leaves others); the ones left out are listed in ``Experiment.left_out``.
+    trajectories.parquet must exist but is not read: the report re-simulates the best runs
+    and checks them against metrics.parquet.
+    """
     tables = {}
     for name in ("runs", "generations", "metrics", "trajectories"):
         f = path / f"{name}.parquet"
         if not f.exists():
             raise UserError(f"{f} is missing: the experiment {path.name!r} is incomplete "
                             "(re-run twmr tune)")
-        tables[name] = pd.read_parquet(f)
+        if name != "trajectories":
+            tables[name] = pd.read_parquet(f)
     config = read_meta(path / "runs.parquet").get("config")
     if not config:
         raise UserError(f"{path / 'runs.parquet'} holds no experiment config in its metadata")
@@ -183,7 +191,19 @@ def load_experiment(path: Path) -> Experiment:
         setup = Setup.from_config(config, str(path / "runs.parquet"))
     except ValueError as exc:
         raise UserError(f"cannot rebuild the experiment of {path.name!r}: {exc}") from None
-    return Experiment(path.name, path, config, setup=setup, **tables)
+    runs, met = tables["runs"], tables["metrics"]
+    n_scen = met.groupby("run_id")["scenario"].nunique()
+    complete = set(n_scen[n_scen == len(setup.scenarios)].index) & set(
+        tables["generations"]["run_id"])
+    keep = runs["run_id"].isin(complete)
+    if "finished" in runs:
+        keep &= runs["finished"].astype(bool)
+    left_out = runs.loc[~keep, "run_id"].tolist()
+    tables["runs"] = runs[keep].reset_index(drop=True)
+    if tables["runs"].empty:
+        raise UserError(f"the experiment {path.name!r} has no finished run yet "
+                        f"({len(left_out)} unfinished)")
+    return Experiment(path.name, path, config, setup=setup, left_out=left_out, **tables)
 
 
 # --------------------------------------------------------------------------------------------
@@ -830,15 +850,16 @@ def section_controllers(rep: Report, experiments: list[Experiment], runs: pd.Dat
 
 
 def _operator_summary(runs: pd.DataFrame) -> str:
+    """The GA settings recorded in runs.parquet, one group per experiment."""
     skip = {"run_id", "experiment", "controller", "seed", "best_fitness", "n_evaluations",
             "wall_s", "finished", "label", "_exp", "config_hash", "generations_done"}
     genes = {g for names in GENE_NAMES.values() for g in names}
     cols = [c for c in runs.columns if c not in skip and c not in genes]
-    parts = []
-    for c in cols:
-        vals = list(dict.fromkeys(runs[c].astype(str)))
-        parts.append(f"{c} = {', '.join(vals)}")
-    return "; ".join(parts)
+    groups = []
+    for exp, sub in runs.groupby("_exp", sort=False):
+        parts = [f"{c} = {', '.join(dict.fromkeys(sub[c].astype(str)))}" for c in cols]
+        groups.append(f"`{exp}`: " + "; ".join(parts))
+    return " — ".join(groups)
 
 
 def convergence_frame(experiments: list[Experiment], runs: pd.DataFrame) -> pd.DataFrame:
@@ -903,6 +924,8 @@ def _write(results: Path, out: Path, log, main: str | None):
     (out / "data").mkdir()
     experiments = [load_experiment(p) for p in find_experiments(results)]
     primary, ctrl = _primary(experiments, main)
+    if primary is not None:  # the main experiment first in every table and figure
+        experiments = [primary] + [e for e in experiments if e is not primary]
     setup = primary.setup if primary else Setup.from_config(None)
     rep = Report(out)
     tau_max = setup.plant.tau_max
@@ -1020,7 +1043,9 @@ def _intro(results: Path, experiments: list[Experiment], setup: Setup) -> str:
         meta = read_meta(exp.path / "runs.parquet")
         ctrls = ", ".join(dict.fromkeys(exp.runs["controller"]))
         lines.append(f"- experiment `{exp.name}`: {ctrls}; {exp.runs['seed'].nunique()} seeds; "
-                     f"git commit {meta.get('git_commit') or 'unknown'}")
+                     f"git commit {meta.get('git_commit') or 'unknown'}"
+                     + (f"; left out (unfinished): {', '.join(exp.left_out)}"
+                        if exp.left_out else ""))
     sc = setup.scenarios
     lines.append(f"- scenarios: {'; '.join(s.name for s in sc)} (T = {sc[0].T:g} s, "
                  f"dt = {sc[0].dt * 1e3:g} ms); plant: {plant_text(setup)}")
