@@ -517,6 +517,12 @@ def section_notes(rep: Report, setup: Setup, thesis_runs: dict,
     rep.h(3, "5.4 Gene bounds: Table 4.2 gives 10 bounds for 11 genes (SPEC §9)")
     rep.p(_bounds_note(setup))
     rep.table("notes_bounds", _bounds_table(setup))
+    at = _genes_at_bounds(experiments)
+    if at:
+        rep.p("Where the GA pressed against its bounds (best genes within 5 % of "
+              "the range from a bound, in at least half of the seeds): " + "; ".join(at) + ".")
+    elif experiments:
+        rep.p("No best gene sits at a bound in half of the seeds or more.")
 
     # SMC with Table 5.1
     rep.h(3, "5.5 SMC with the Table 5.1 gains diverges")
@@ -617,6 +623,27 @@ def _bounds_alignments() -> dict:
     npid_first = {5 + i: (lb[i], ub[i]) for i in range(6)}      # Kp1..Kd2 first, then 4 more
     npid_first.update({i: (lb[6 + i], ub[6 + i]) for i in range(4)})
     return {"genes 1–10 in order": in_order, "NPID gains first": npid_first}
+
+
+def _genes_at_bounds(experiments: list[Experiment]) -> list[str]:
+    out = []
+    for exp in experiments:
+        for ctrl, sub in exp.runs.groupby("controller", sort=False):
+            b = exp.setup.bounds.get(ctrl, {})
+            hits = []
+            for g in GENE_NAMES[ctrl]:
+                lo, hi = b.get(g, (np.nan, np.nan))
+                if not hi > lo:
+                    continue
+                v = sub[g].to_numpy(dtype=float)
+                tol = 0.05 * (hi - lo)
+                for side, mask in (("lo", v <= lo + tol), ("hi", v >= hi - tol)):
+                    if mask.mean() >= 0.5:
+                        hits.append(f"{g} at {side} = {lo if side == 'lo' else hi:g} "
+                                    f"({int(mask.sum())}/{len(v)})")
+            if hits:
+                out.append(f"{ctrl} ({exp.name}): " + ", ".join(hits))
+    return out
 
 
 def _bounds_table(setup: Setup) -> pd.DataFrame:

@@ -228,3 +228,15 @@ def test_robustness_section_when_its_table_exists(built, tmp_path):
     assert all((out / f).is_file() for f in figs)
     # without the table there is no such section (the main fixture's report)
     assert "## 7. Robustness" not in (built / "report" / "README.md").read_text()
+
+
+def test_unfinished_runs_are_left_out_and_listed(built, tmp_path):
+    src = built / "results" / "tiny"
+    dst = tmp_path / "tiny"
+    shutil.copytree(src, dst)
+    # a tune caught between its writes: smc-s2 is in runs.parquet but has no metrics yet
+    met = pd.read_parquet(dst / "metrics.parquet")
+    met[met["run_id"] != "smc-s2"].to_parquet(dst / "metrics.parquet")
+    exp = report.load_experiment(dst)
+    assert exp.left_out == ["smc-s2"]
+    assert "smc-s2" not in set(exp.runs["run_id"]) and len(exp.runs) == 3
