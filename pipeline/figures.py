@@ -24,6 +24,8 @@ DPI = 110
 REF_STYLE = {"color": "black", "ls": "--", "lw": 1.2, "label": "reference"}
 _PALETTE = ("tab:orange", "tab:blue", "tab:green", "tab:red", "tab:purple", "tab:brown")
 _RULES = ("NB", "NM", "NS", "ZE", "PS", "PM", "PB")
+# negative rules blue, ZE dark grey (a diverging map's pale middle would vanish), positive red
+_RULE_COLOURS = ("#313695", "#4575b4", "#74add1", "#4d4d4d", "#f46d43", "#d73027", "#a50026")
 
 
 def colours(labels: Sequence[str]) -> dict:
@@ -184,12 +186,11 @@ def betas(scen_runs: Mapping[str, pd.DataFrame], title: str, path: Path) -> Path
     names = list(scen_runs)
     fig, axes = plt.subplots(len(names), 2, figsize=(10, 2.3 * len(names) + 0.8),
                              sharex=True, squeeze=False)
-    cmap = plt.get_cmap("coolwarm")
     for row, name in zip(axes, names, strict=True):
         df = scen_runs[name]
         for i, ax in enumerate(row, start=1):
             for j in range(1, 8):
-                ax.plot(df["t"], df[f"beta{i}_{j}"], color=cmap((j - 1) / 6), lw=1.1,
+                ax.plot(df["t"], df[f"beta{i}_{j}"], color=_RULE_COLOURS[j - 1], lw=1.1,
                         label=_RULES[j - 1])
             ax.set_ylabel(f"β̂_{i}j [{'m/s' if i == 1 else 'rad/s'}]")
             ax.set_title(name, fontsize=9)
@@ -212,14 +213,13 @@ def membership(mf: np.ndarray, path: Path) -> Path:
     mf : ndarray, shape (2, 7, 3) — (a, b, c) of each rule for sigma*_1 and sigma*_2
     """
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.4))
-    cmap = plt.get_cmap("coolwarm")
     for i, ax in enumerate(axes):
         finite = mf[i][np.isfinite(mf[i])]
         span = finite.max() - finite.min()
         x = np.linspace(finite.min() - 0.2 * span, finite.max() + 0.2 * span, 801)
         for j in range(7):
             a, b, c = mf[i, j]
-            ax.plot(x, [triangle(v, a, b, c) for v in x], color=cmap(j / 6), lw=1.5)
+            ax.plot(x, [triangle(v, a, b, c) for v in x], color=_RULE_COLOURS[j], lw=1.5)
             ax.text(b, 1.04, _RULES[j], ha="center", fontsize=8)
         ax.set_ylim(-0.02, 1.14)
         # sigma*_2 mixes y_e [m] and theta_e [rad] through the gains

@@ -812,7 +812,7 @@ def section_gains(rep: Report, runs: pd.DataFrame):
     md = md[["controller", "gene", "thesis", "median", "IQR", "range", "best run"]]
     md = md.rename(columns={"thesis": "thesis (Table 5.1/5.2)", "median": "GA median"})
     rep.h(2, "1. Gains (Tables 5.1, 5.2)")
-    n = runs.groupby("label")["seed"].nunique()
+    n = runs.groupby("label", sort=False)["seed"].nunique()
     rep.p("The thesis's gains beside the GA's best gains: median, interquartile range and "
           "range over the seeds (" + ", ".join(f"{k}: {v} seeds" for k, v in n.items())
           + "), and the genes of the best run.")
