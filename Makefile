@@ -38,7 +38,7 @@ tune: $(STAMP)  ## the thesis GA batch (AFSMC + SMC, 30 x 30, 5 seeds) -> result
 	$(BIN)/twmr tune --config $(CONFIG) --out $(OUT) --n-jobs $(N_JOBS)
 
 report: $(STAMP)  ## tables and figures from results/ -> report/
-	$(BIN)/twmr report --results $(OUT) --out report
+	$(BIN)/twmr report --results $(OUT) --out report --config $(CONFIG) --n-jobs $(N_JOBS)
 
 bench: $(STAMP)  ## performance benchmark -> results/bench/bench.parquet
 	$(BIN)/twmr bench --out $(OUT)/bench
