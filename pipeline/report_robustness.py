@@ -54,7 +54,9 @@ def find_tables(results_dir: str | Path) -> list[Path]:
     results_dir = Path(results_dir)
     if (results_dir / OUT_FILE).is_file():
         return [results_dir / OUT_FILE]
-    return sorted(results_dir.glob(f"*/{OUT_FILE}"))
+    # the thesis's own experiment first, the others by name
+    return sorted(results_dir.glob(f"*/{OUT_FILE}"), key=lambda p: (p.parent.name != "thesis",
+                                                                       p.parent.name))
 
 
 # --------------------------------------------------------------------------------------------
@@ -190,7 +192,12 @@ def _paired_wins(best, a, b, sat, dist_on) -> tuple[float, int]:
 
 
 def _pct(x: float) -> str:
-    return "n/a" if not np.isfinite(x) else f"{100 * x:.0f} %"
+    """A rate as a percentage; never rounds a failure away (0.9988 is 99.9 %, not 100 %)."""
+    if not np.isfinite(x):
+        return "n/a"
+    if 0 < x < 1:
+        return f"{100 * x:.1f} %" if 0.001 <= x <= 0.999 else f"{100 * x:.2f} %"
+    return f"{100 * x:.0f} %"
 
 
 def claims(best: pd.DataFrame, tau_max: float) -> list[str]:
@@ -219,9 +226,11 @@ def claims(best: pd.DataFrame, tau_max: float) -> list[str]:
         s1 = best[(best.controller == "afsmc") & (best.saturation == sat) & best.disturbed]
         m = s0.merge(s1, on=key, suffixes=("_0", "_1"))
         ratio = float(np.median(m.rms_e_pos_1 / m.rms_e_pos_0)) if len(m) else np.nan
-        parts.append(f"{act[sat]} **{'supported' if ok else 'not supported'}** (success "
-                     f"{_pct(r1)} with the disturbance against {_pct(r0)} without; median RMS "
-                     f"e_pos × {ratio:.3g} on the same robots)")
+        why = (" — it already misses the bar without the disturbance"
+               if not ok and r0 < SUPPORT_SUCCESS else "")
+        parts.append(f"{act[sat]} **{'supported' if ok else 'not supported'}**{why} (success "
+                     f"{_pct(r1)} with the disturbance against {_pct(r0)} without; median "
+                     f"change of RMS e_pos on the same robots {100 * (ratio - 1):+.1f} %)")
     out.append("*Robust to disturbances*: " + "; ".join(parts) + ".")
 
     if "smc" not in ctrls:
@@ -276,6 +285,8 @@ def experiment_section(path: Path, out_dir: Path) -> str:
     tau_max = float(rob.get("saturation_condition", {}).get(
         "tau_max", (cfg.get("robot", {}).get("plant") or {}).get("tau_max", 20.45)))
     tol = rob.get("success_tol", 0.05)
+    nom = cfg.get("robot", {}).get("nominal") or {}
+    r_nom, l_nom = float(nom.get("r", 0.135)), float(nom.get("L", 0.33))
     fig_dir, tab_dir = out_dir / "figures", out_dir / "tables"
     fig_dir.mkdir(parents=True, exist_ok=True)
     tab_dir.mkdir(parents=True, exist_ok=True)
@@ -309,7 +320,9 @@ def experiment_section(path: Path, out_dir: Path) -> str:
              f"L × {unc.get('L')}, disturbance scale × {unc.get('disturbance')}. Each robot runs "
              f"every scenario under four conditions: ideal actuator or |τ| ≤ {tau_max:g} N m, "
              f"each without or with a disturbance ({dist_txt}"
-             f"{'; measurement noise std ' + str(noise) if any(noise) else ''}). "
+             f"{'; measurement noise std ' + str(noise) if any(noise) else ''}; for scale, "
+             f"the saturated wheels give at most 2 τ_max / r = {2 * tau_max / r_nom:.0f} N and "
+             f"2 L τ_max / r = {2 * l_nom * tau_max / r_nom:.0f} N m). "
              f"{n_runs} tuned runs were evaluated; the figures and the table use each "
              f"controller's best run (lowest nominal fitness). Success: final e_pos < {tol:g} m "
              f"and no divergence. max |τ| is the *commanded* wheel torque.\n"]

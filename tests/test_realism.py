@@ -598,4 +598,5 @@ def test_claim_verdicts_follow_the_stated_criteria():
     assert all("**supported**" in s and "not supported" not in s for s in good)
     bad = claims(_fake_best(0.5, 0.9, 0.3, 0.2), 20.45)
     assert all("**not supported**" in s for s in bad)
-    assert "95 %" not in bad[0] and "50 %" in bad[0]
+    assert "50.0 %" in bad[0]              # the rate, unrounded
+    assert "it already misses the bar" in bad[1]
