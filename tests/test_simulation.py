@@ -101,7 +101,7 @@ def test_batch_equals_logged_runs_and_penalises_divergence():
     gains = np.array([THESIS_GAINS["afsmc"], THESIS_GAINS["smc"]]
                      + [list(THESIS_GAINS["afsmc"][:5]) + list(rng.uniform(0, 10, 6))])
     scs = [Scenario(s.trajectory, s.q0, T=1.0) for s in THESIS_SCENARIOS]
-    out = evaluate_batch("smc", gains, scs)
+    out = evaluate_batch("smc", gains, scs, kernel="plain")  # the reference loop
     assert out.shape == (3, 4, len(METRIC_NAMES))
     for i in range(3):
         for j, sc in enumerate(scs):
@@ -109,7 +109,7 @@ def test_batch_equals_logged_runs_and_penalises_divergence():
             for k, name in enumerate(METRIC_NAMES):
                 assert out[i, j, k] == pytest.approx(m[name], rel=1e-12, nan_ok=True), name
     packed = pack_scenarios(scs)
-    np.testing.assert_array_equal(evaluate_batch("smc", gains, packed), out)
+    np.testing.assert_array_equal(evaluate_batch("smc", gains, packed, kernel="plain"), out)
 
 
 def test_batch_mixed_horizons_pad_correctly():

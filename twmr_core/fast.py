@@ -20,14 +20,20 @@ How it is fast
 - Divisions by quantities that are constant over a run become multiplications by a reciprocal.
 - No allocation, Python object or exception in the step loop (``error_model="numpy"``); all
   kernels are ``nogil`` so that threads can split a population.
+- ``fastmath={"contract"}`` only: LLVM may fuse a multiply and an add into one FMA (one rounding
+  instead of two). No reassociation, and NaN and inf keep their IEEE meaning.
 
-Lanes that leave the polynomials' range (|theta| > ``TH_LIM`` or a stage rotation > pi/4, i.e.
-|omega| dt > pi/4) redo that step on the exact path (libm sine and cosine, as the reference);
-diverged lanes are finished at once, as the reference stops, and then idle on a benign state.
+Each step is two SIMD loops over the block: the kinematic law (one loop per controller), then
+NPID, computed torque, limits, metrics and RK4 (one loop). A lane that leaves the polynomials'
+range (|theta| > ``TH_LIM``, or a stage rotation |h k_omega| > ``D_LIM``, i.e. |omega| beyond
+about 785 rad/s at dt = 1 ms) is dropped from the block and its whole run is redone with the
+reference kernel ``simulation._run``. A diverged lane is finished at once, as the reference
+stops, and then idles on a benign state. The settling time is tracked online (see ``_finish``),
+so memory is O(individuals x scenarios): no time series is stored.
 
-Results agree with the reference to rounding (1e-12 relative, typically) where the run is
+Results agree with the reference to rounding (1e-11 relative or better) where the run is
 well-conditioned. Where the closed loop is chaotic, a one-ulp change of anything, in either
-kernel, moves the metrics by more than that; see ``tests/test_fast.py``.
+kernel, moves the metrics by more than that; ``tests/test_fast.py`` measures which runs are.
 """
 
 from __future__ import annotations
@@ -87,6 +93,8 @@ from .references import R_COS, R_SIN, R_TH, R_V, R_W, R_X, R_Y
 from .simulation import N_LOG, _run
 
 TWO_PI = 2.0 * math.pi
+_FM = {"contract"}  # FMA contraction only: no reassociation, IEEE NaN and inf kept
+INV_TWO_PI = 1.0 / TWO_PI
 
 BLOCK = 32  # individuals per SIMD block (a multiple of the vector width)
 
@@ -104,8 +112,9 @@ NW = 55
 (G_L1, G_L2, G_L3, G_K1, G_K2, G_KP1, G_KI1, G_KD1, G_KP2, G_KI2, G_KD2,
  G_L1SQ, G_INVL1, G_BC1, G_BC2) = range(15)
 NG = 15
-# Membership table, per (output, rule): a, b, c, 1/(b - a), 1/(c - b), a == -inf, c == +inf.
-NFZ = 7
+# Membership table, per (output, rule): a, c, 1/(b - a), 1/(c - b) (see ``_membership``).
+NFZ = 4
+_HUGE = 1e300
 
 TH_LIM = 8.0e5            # |theta| [rad] below which the Cody-Waite reduction is exact
 D_LIM = 0.785             # |rotation| [rad] the kernel polynomials cover (< pi/4)
@@ -137,7 +146,7 @@ _POW2 = np.array([math.ldexp(1.0, k) if k <= 1023 else math.inf
 # --------------------------------------------------------------------------------------------
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
 def _ksin(x):
     """sin x for |x| <= pi/4 (fdlibm __kernel_sin with a zero tail)."""
     z = x * x
@@ -146,7 +155,7 @@ def _ksin(x):
     return x + z * x * (S1 + z * r)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
 def _kcos(x):
     """cos x for |x| <= pi/4 (fdlibm __kernel_cos with a zero tail)."""
     z = x * x
@@ -157,7 +166,7 @@ def _kcos(x):
     return w + (((1.0 - w) - hz) + z * r)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
 def _sincos(x):
     """(cos x, sin x) for |x| <= TH_LIM; NaN in, NaN out."""
     fn = np.floor(x * INV_PIO2 + 0.5)
@@ -173,7 +182,7 @@ def _sincos(x):
     return cs, sn
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
 def _exp(x):
     """exp x, branch-free: Cody-Waite reduction, degree-13 Taylor polynomial, 2^k from a table."""
     xc = x if x > -746.0 else -746.0  # also maps NaN to a safe table index
@@ -194,22 +203,33 @@ def _exp(x):
     p = 0.5 + r * p
     p = 1.0 + r * p
     p = 1.0 + r * p
-    y = p * _POW2[int(k) + _E_OFF]
+    # 2^k from a table; near the ends of the range scale in two steps, so that p 2^k may be
+    # subnormal or close to the largest double without a spurious 0 or inf
+    ki = int(k)
+    lo = ki < -1000
+    hi = ki > 1000
+    kk = ki + 64 if lo else (ki - 64 if hi else ki)
+    y = p * _POW2[kk + _E_OFF]
+    y = y * 5.421010862427522e-20 if lo else (y * 1.8446744073709552e19 if hi else y)
     y = 0.0 if x < EXP_LO else y
     y = math.inf if x > EXP_HI else y
     return y if x == x else x
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def _tri(x, a, b, c, inv_ba, inv_cb, a_inf, c_inf):
-    """Triangular membership (4.50), as ``controllers.triangle``; an infinite foot (flag > 0.5)
-    makes a shoulder that is 1 beyond the peak."""
-    left = 1.0 if a_inf > 0.5 else (0.0 if x < a else (x - a) * inv_ba)
-    right = 1.0 if c_inf > 0.5 else (0.0 if x > c else (c - x) * inv_cb)
-    return left if x <= b else right
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+def _tri(x, a, c, inv_ba, inv_cb):
+    """Triangular membership (4.50) with feet a, c: max(0, min((x - a)/(b - a), (c - x)/(c - b),
+    1)). An infinite foot is stored as a huge finite one with a huge slope, so that its side is
+    +inf and the shoulder is 1 beyond the peak (NB: 1 for x <= b; PB: 1 for x >= b), as
+    ``controllers.triangle``."""
+    up = (x - a) * inv_ba
+    down = (c - x) * inv_cb
+    mu = up if up < down else down
+    mu = mu if mu < 1.0 else 1.0
+    return mu if mu > 0.0 else 0.0
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
 def _sgn(x):
     return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
@@ -218,7 +238,7 @@ def _sgn(x):
 # array argument of an inlined function defeats LLVM's loop vectoriser.
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
 def _errors(x_r, y_r, th_r, cr, sr, x, y, th):
     """Step 1: tracking errors (Appendix A7).
 
@@ -228,7 +248,7 @@ def _errors(x_r, y_r, th_r, cr, sr, x, y, th):
     e_x = x_r - x
     e_y = y_r - y
     a = th_r - th
-    e_th = a - TWO_PI * np.floor((a + math.pi) / TWO_PI)
+    e_th = a - TWO_PI * np.floor((a + math.pi) * INV_TWO_PI)
     e_th = math.pi if e_th <= -math.pi else e_th
     c, s = _sincos(th)
     x_e = c * e_x + s * e_y
@@ -236,7 +256,7 @@ def _errors(x_r, y_r, th_r, cr, sr, x, y, th):
     return e_x, e_y, e_th, c, s, x_e, y_e, cr * c + sr * s, sr * c - cr * s
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
 def _sliding(lam1, lam2, lam3, l1sq, inv_l1, x_e, y_e, e_th, cos_e, sin_e, v_r, w_r, den_eps):
     """Sliding variables and equivalent control (4.10)-(4.28), as ``controllers.sliding_surface``.
 
@@ -250,12 +270,13 @@ def _sliding(lam1, lam2, lam3, l1sq, inv_l1, x_e, y_e, e_th, cos_e, sin_e, v_r, 
     ss2 = l1sq * x_e * y_e - den * sig2
     a1 = lam1 * v_r * cos_e
     a2 = lam2 * v_r * sin_e + lam3 * w_r
-    v_eq = a1 * inv_l1 + (y_e / den) * a2
-    w_eq = a2 / den
+    inv_den = 1.0 / den
+    v_eq = a1 * inv_l1 + (y_e * inv_den) * a2
+    w_eq = a2 * inv_den
     return ss1, ss2, v_eq, w_eq, 1.0 if small else 0.0
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
 def _fuzzy(x, dtg, b0, b1, b2, b3, b4, b5, b6, m0, m1, m2, m3, m4, m5, m6):
     """f_hat = sum_j beta_j phi_j from the current beta and memberships mu_j of x, then the
     adaptation beta_j += dtg x phi_j of (4.36). Returns f_hat and the seven new beta_j."""
@@ -281,15 +302,23 @@ def _fuzzy(x, dtg, b0, b1, b2, b3, b4, b5, b6, m0, m1, m2, m3, m4, m5, m6):
 # --------------------------------------------------------------------------------------------
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
 def _law_afsmc(mi, mo, gb, fz, cp, rs):
-    """SPEC §7 steps 1-2 for every lane, AFSMC: velocity command into rows W_VC, W_WC."""
+    """SPEC §7 steps 1-2 for every lane, AFSMC: velocity command into rows W_VC, W_WC.
+
+    Returns the number of lanes whose heading is beyond the range of ``_sincos``.
+    """
     B = BLOCK
     x_r, y_r, th_r, v_r, w_r, cr, sr = rs
     den_eps, dtg1, dtg2 = cp[4], cp[5], cp[6]
+    nfix = 0  # lanes whose |theta| is beyond the sine/cosine reduction
     for i in range(B):
+        th = mi[W_TH * B + i]
+        big = abs(th) > TH_LIM
+        mo[W_FIXK * B + i] = 1.0 if big else 0.0
+        nfix += 1 if big else 0
         e_x, e_y, e_th, c, s, x_e, y_e, cos_e, sin_e = _errors(
-            x_r, y_r, th_r, cr, sr, mi[W_X * B + i], mi[W_Y * B + i], mi[W_TH * B + i])
+            x_r, y_r, th_r, cr, sr, mi[W_X * B + i], mi[W_Y * B + i], th)
         ss1, ss2, v_eq, w_eq, gfire = _sliding(
             gb[G_L1 * B + i], gb[G_L2 * B + i], gb[G_L3 * B + i], gb[G_L1SQ * B + i],
             gb[G_INVL1 * B + i], x_e, y_e, e_th, cos_e, sin_e, v_r, w_r, den_eps)
@@ -298,13 +327,13 @@ def _law_afsmc(mi, mo, gb, fz, cp, rs):
             mi[(W_B1 + 0) * B + i], mi[(W_B1 + 1) * B + i], mi[(W_B1 + 2) * B + i],
             mi[(W_B1 + 3) * B + i], mi[(W_B1 + 4) * B + i], mi[(W_B1 + 5) * B + i],
             mi[(W_B1 + 6) * B + i],
-            _tri(ss1, fz[0], fz[1], fz[2], fz[3], fz[4], fz[5], fz[6]),
-            _tri(ss1, fz[7], fz[8], fz[9], fz[10], fz[11], fz[12], fz[13]),
-            _tri(ss1, fz[14], fz[15], fz[16], fz[17], fz[18], fz[19], fz[20]),
-            _tri(ss1, fz[21], fz[22], fz[23], fz[24], fz[25], fz[26], fz[27]),
-            _tri(ss1, fz[28], fz[29], fz[30], fz[31], fz[32], fz[33], fz[34]),
-            _tri(ss1, fz[35], fz[36], fz[37], fz[38], fz[39], fz[40], fz[41]),
-            _tri(ss1, fz[42], fz[43], fz[44], fz[45], fz[46], fz[47], fz[48]))
+            _tri(ss1, fz[0], fz[1], fz[2], fz[3]),
+            _tri(ss1, fz[4], fz[5], fz[6], fz[7]),
+            _tri(ss1, fz[8], fz[9], fz[10], fz[11]),
+            _tri(ss1, fz[12], fz[13], fz[14], fz[15]),
+            _tri(ss1, fz[16], fz[17], fz[18], fz[19]),
+            _tri(ss1, fz[20], fz[21], fz[22], fz[23]),
+            _tri(ss1, fz[24], fz[25], fz[26], fz[27]))
         mo[(W_B1 + 0) * B + i] = n0
         mo[(W_B1 + 1) * B + i] = n1
         mo[(W_B1 + 2) * B + i] = n2
@@ -317,13 +346,13 @@ def _law_afsmc(mi, mo, gb, fz, cp, rs):
             mi[(W_B2 + 0) * B + i], mi[(W_B2 + 1) * B + i], mi[(W_B2 + 2) * B + i],
             mi[(W_B2 + 3) * B + i], mi[(W_B2 + 4) * B + i], mi[(W_B2 + 5) * B + i],
             mi[(W_B2 + 6) * B + i],
-            _tri(ss2, fz[49], fz[50], fz[51], fz[52], fz[53], fz[54], fz[55]),
-            _tri(ss2, fz[56], fz[57], fz[58], fz[59], fz[60], fz[61], fz[62]),
-            _tri(ss2, fz[63], fz[64], fz[65], fz[66], fz[67], fz[68], fz[69]),
-            _tri(ss2, fz[70], fz[71], fz[72], fz[73], fz[74], fz[75], fz[76]),
-            _tri(ss2, fz[77], fz[78], fz[79], fz[80], fz[81], fz[82], fz[83]),
-            _tri(ss2, fz[84], fz[85], fz[86], fz[87], fz[88], fz[89], fz[90]),
-            _tri(ss2, fz[91], fz[92], fz[93], fz[94], fz[95], fz[96], fz[97]))
+            _tri(ss2, fz[28], fz[29], fz[30], fz[31]),
+            _tri(ss2, fz[32], fz[33], fz[34], fz[35]),
+            _tri(ss2, fz[36], fz[37], fz[38], fz[39]),
+            _tri(ss2, fz[40], fz[41], fz[42], fz[43]),
+            _tri(ss2, fz[44], fz[45], fz[46], fz[47]),
+            _tri(ss2, fz[48], fz[49], fz[50], fz[51]),
+            _tri(ss2, fz[52], fz[53], fz[54], fz[55]))
         mo[(W_B2 + 0) * B + i] = n0
         mo[(W_B2 + 1) * B + i] = n1
         mo[(W_B2 + 2) * B + i] = n2
@@ -341,17 +370,23 @@ def _law_afsmc(mi, mo, gb, fz, cp, rs):
         mo[W_GUARD * B + i] = mi[W_GUARD * B + i] + gfire
         mo[W_VC * B + i] = v_eq - f1 - gb[G_K1 * B + i] * ss1
         mo[W_WC * B + i] = w_eq - f2 - gb[G_K2 * B + i] * ss2
+    return nfix
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
 def _law_smc(mi, mo, gb, fz, cp, rs):
     """Steps 1-2 for every lane, SMC with the exponential reaching law (Appendix A4)."""
     B = BLOCK
     x_r, y_r, th_r, v_r, w_r, cr, sr = rs
     den_eps, alpha = cp[4], cp[7]
+    nfix = 0  # lanes whose |theta| is beyond the sine/cosine reduction
     for i in range(B):
+        th = mi[W_TH * B + i]
+        big = abs(th) > TH_LIM
+        mo[W_FIXK * B + i] = 1.0 if big else 0.0
+        nfix += 1 if big else 0
         e_x, e_y, e_th, c, s, x_e, y_e, cos_e, sin_e = _errors(
-            x_r, y_r, th_r, cr, sr, mi[W_X * B + i], mi[W_Y * B + i], mi[W_TH * B + i])
+            x_r, y_r, th_r, cr, sr, mi[W_X * B + i], mi[W_Y * B + i], th)
         ss1, ss2, v_eq, w_eq, gfire = _sliding(
             gb[G_L1 * B + i], gb[G_L2 * B + i], gb[G_L3 * B + i], gb[G_L1SQ * B + i],
             gb[G_INVL1 * B + i], x_e, y_e, e_th, cos_e, sin_e, v_r, w_r, den_eps)
@@ -365,16 +400,22 @@ def _law_smc(mi, mo, gb, fz, cp, rs):
         mo[W_GUARD * B + i] = mi[W_GUARD * B + i] + gfire
         mo[W_VC * B + i] = v_eq - gb[G_K1 * B + i] * _exp(alpha * abs(ss1)) * _sgn(ss1)
         mo[W_WC * B + i] = w_eq - gb[G_K2 * B + i] * _exp(alpha * abs(ss2)) * _sgn(ss2)
+    return nfix
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
 def _law_kanayama(mi, mo, gb, fz, cp, rs):
     """Steps 1-2 for every lane, Kanayama et al. (1990)."""
     B = BLOCK
     x_r, y_r, th_r, v_r, w_r, cr, sr = rs
+    nfix = 0  # lanes whose |theta| is beyond the sine/cosine reduction
     for i in range(B):
+        th = mi[W_TH * B + i]
+        big = abs(th) > TH_LIM
+        mo[W_FIXK * B + i] = 1.0 if big else 0.0
+        nfix += 1 if big else 0
         e_x, e_y, e_th, c, s, x_e, y_e, cos_e, sin_e = _errors(
-            x_r, y_r, th_r, cr, sr, mi[W_X * B + i], mi[W_Y * B + i], mi[W_TH * B + i])
+            x_r, y_r, th_r, cr, sr, mi[W_X * B + i], mi[W_Y * B + i], th)
         mo[W_C * B + i] = c
         mo[W_S * B + i] = s
         mo[W_EX * B + i] = e_x
@@ -385,9 +426,10 @@ def _law_kanayama(mi, mo, gb, fz, cp, rs):
         mo[W_GUARD * B + i] = mi[W_GUARD * B + i]
         mo[W_VC * B + i] = v_r * cos_e + gb[G_L1 * B + i] * x_e
         mo[W_WC * B + i] = w_r + v_r * (gb[G_L2 * B + i] * y_e + gb[G_L3 * B + i] * sin_e)
+    return nfix
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
 def _plant(mi, mo, gb, cp, k, t, ds):
     """SPEC §7 steps 3-6 for every lane: NPID, computed torque, limits, metrics, RK4.
 
@@ -400,7 +442,8 @@ def _plant(mi, mo, gb, cp, k, t, ds):
     nf, inv_fd, inv_2d2 = cp[10], cp[11], cp[9]
     md_n, r_n, m_n, rl_n, i_n, tmax = cp[12], cp[13], cp[14], cp[15], cp[16], cp[17]
     aw, inv_rn, inv_mn, l_n, inv_in = cp[18], cp[19], cp[20], cp[21], cp[22]
-    d_p, md_p, inv_m, inv_i, r_p, l_p, mx = cp[23], cp[24], cp[25], cp[26], cp[27], cp[28], cp[29]
+    d_p, md_p, inv_m, inv_i = cp[23], cp[24], cp[25], cp[26]
+    inv_rp, l_p, mx = cp[27], cp[28], cp[29]
     first = k == 0
     nfix = 0  # integer counts: a float sum would not vectorise without reassociation
     ndead = 0
@@ -492,8 +535,8 @@ def _plant(mi, mo, gb, cp, k, t, ds):
         th = mi[W_TH * B + i]
         c = mo[W_C * B + i]
         s = mo[W_S * B + i]
-        ta = (tr + tl) / r_p
-        tb = l_p * (tr - tl) / r_p
+        ta = (tr + tl) * inv_rp
+        tb = l_p * (tr - tl) * inv_rp
         k1x = v * c - d_p * w * s
         k1y = v * s + d_p * w * c
         k1v = ((ta - du0) + md_p * w * w) * inv_m
@@ -586,7 +629,7 @@ def _consts(copt, nom, pl, dt):
     cp[24] = pl[P_M] * pl[P_D]
     cp[25] = 1.0 / pl[P_M]
     cp[26] = 1.0 / pl[P_I]
-    cp[27] = pl[P_R]
+    cp[27] = 1.0 / pl[P_R]
     cp[28] = pl[P_L]
     cp[29] = copt[C_MAX_STATE]
     return cp
@@ -594,17 +637,17 @@ def _consts(copt, nom, pl, dt):
 
 @njit(cache=True, nogil=True)
 def _membership(mf):
-    """Table 4.1 in the layout of ``_tri``: shape (2 * 7 * NFZ,)."""
+    """Table 4.1 in the layout of ``_tri``, shape (2 * 7 * NFZ,). An infinite foot becomes
+    -+1e300 with slope 1e300, so that its side overflows to +inf for any finite input."""
     fz = np.zeros(2 * 7 * NFZ)
     for o in range(2):
         for j in range(7):
             a, b, c = mf[o, j, 0], mf[o, j, 1], mf[o, j, 2]
             q = (o * 7 + j) * NFZ
-            fz[q], fz[q + 1], fz[q + 2] = a, b, c
-            fz[q + 3] = 1.0 / (b - a) if a != -np.inf else 0.0
-            fz[q + 4] = 1.0 / (c - b) if c != np.inf else 0.0
-            fz[q + 5] = 1.0 if a == -np.inf else 0.0
-            fz[q + 6] = 1.0 if c == np.inf else 0.0
+            fz[q] = -_HUGE if a == -np.inf else a
+            fz[q + 1] = _HUGE if c == np.inf else c
+            fz[q + 2] = _HUGE if a == -np.inf else 1.0 / (b - a)
+            fz[q + 3] = _HUGE if c == np.inf else 1.0 / (c - b)
     return fz
 
 
@@ -682,11 +725,11 @@ def _run_block(ctrl, gb, nvalid, fz, cp, q0, n, ref, dist, penalty, out, redo):
         else:
             ds = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         if ctrl == AFSMC:
-            _law_afsmc(ma, mb, gb, fz, cp, rs)
+            nbig = _law_afsmc(ma, mb, gb, fz, cp, rs)
         elif ctrl == SMC:
-            _law_smc(ma, mb, gb, fz, cp, rs)
+            nbig = _law_smc(ma, mb, gb, fz, cp, rs)
         else:
-            _law_kanayama(ma, mb, gb, fz, cp, rs)
+            nbig = _law_kanayama(ma, mb, gb, fz, cp, rs)
         nfix, ndead = _plant(ma, mb, gb, cp, k, t, ds)
         if final:
             # sample n is logged, not integrated: keep the integrals of the samples before it
@@ -699,10 +742,7 @@ def _run_block(ctrl, gb, nvalid, fz, cp, q0, n, ref, dist, penalty, out, redo):
                 mb[W_DEAD * B + i] = 0.0
             ndead = 0
             nfix = 0
-        for i in range(B):  # |theta| beyond the sine/cosine reduction: redo the lane
-            big = abs(ma[W_TH * B + i]) > TH_LIM
-            mb[W_FIXK * B + i] = 1.0 if big else 0.0
-            nfix += 1 if big else 0
+        nfix += nbig
         if nfix > 0 or ndead > 0:
             for i in range(B):
                 bad = mb[W_FIXK * B + i] + mb[W_FIXP * B + i] > 0.0
@@ -776,11 +816,46 @@ def _fast_batch(ctrl, gains, copt, mf, nom, plants, q0s, dts, ns, refs, dists, o
     return n_redo
 
 
-def supports(plants: np.ndarray, noises: np.ndarray) -> bool:
-    """True when the fast kernel covers this scenario set: no DC motor, no measurement noise."""
-    return noises.shape[1] == 0 and not bool(np.any(plants[:, P_MOTOR_ON] > 0.5))
+def supports(plants: np.ndarray, noises: np.ndarray, membership: np.ndarray) -> bool:
+    """True when the fast kernel covers this configuration.
+
+    Not covered: the DC motor model, measurement noise, and a membership table with a
+    degenerate triangle (a zero-width side, where ``controllers.triangle`` divides 0 by 0).
+    """
+    if noises.shape[1] != 0 or bool(np.any(plants[:, P_MOTOR_ON] > 0.5)):
+        return False
+    a, b, c = membership[..., 0], membership[..., 1], membership[..., 2]
+    return bool(np.all((a < b) & (b < c)))
 
 
 def n_work_items(n_ind: int, n_scen: int) -> int:
     """Number of (scenario, block) work items of a batch: the unit that threads split."""
     return n_scen * ((n_ind + BLOCK - 1) // BLOCK)
+
+
+def run_batch(code: int, gains: np.ndarray, copt: np.ndarray, membership: np.ndarray,
+              nom: np.ndarray, packed, out: np.ndarray, n_threads: int = 1) -> int:
+    """Fill ``out`` (n_ind, n_scen, N_METRICS) with the fast kernel; return the number of runs
+    that fell back to the reference kernel.
+
+    Parameters
+    ----------
+    code : int — controller code; gains : float64[n_ind, 11] in the kernel layout
+    copt, membership, nom : the kernel arrays of ControllerOptions and the nominal RobotParams
+    packed : simulation.PackedScenarios (must satisfy :func:`supports`)
+    n_threads : int — split the (scenario, block) work items over this many threads (the
+        kernel releases the GIL); 1 runs in the calling thread
+    """
+    args = (code, np.ascontiguousarray(gains, dtype=float), copt, membership, nom, packed.plants,
+            packed.q0s, packed.dts, packed.ns, packed.refs, packed.dists, out)
+    n_items = n_work_items(gains.shape[0], packed.n_scenarios)
+    n_threads = max(1, min(int(n_threads), n_items))
+    if n_threads == 1:
+        return int(_fast_batch(*args, 0, n_items))
+    from concurrent.futures import ThreadPoolExecutor
+
+    edges = np.linspace(0, n_items, n_threads + 1).round().astype(int)
+    with ThreadPoolExecutor(n_threads) as pool:
+        futures = [pool.submit(_fast_batch, *args, int(lo), int(hi))
+                   for lo, hi in zip(edges[:-1], edges[1:], strict=True)]
+        return sum(int(f.result()) for f in futures)

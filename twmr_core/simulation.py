@@ -623,7 +623,7 @@ def pack_scenarios(scenarios: Sequence[Scenario], nominal: RobotParams | None = 
 
 def evaluate_batch(controller: str, gains, scenarios: Sequence[Scenario] | PackedScenarios,
                    nominal: RobotParams | None = None,
-                   options: ControllerOptions | None = None) -> np.ndarray:
+                   options: ControllerOptions | None = None, kernel: str = "auto") -> np.ndarray:
     """Metrics of every individual on every scenario, with no time series stored.
 
     Parameters
@@ -632,17 +632,34 @@ def evaluate_batch(controller: str, gains, scenarios: Sequence[Scenario] | Packe
     gains : array_like, shape (n_individuals, n_genes)
     scenarios : sequence of Scenario, or the PackedScenarios of ``pack_scenarios``
     nominal, options : as in :func:`simulate`
+    kernel : {'auto', 'fast', 'plain'}
+        'plain' runs the reference kernel ``_run`` per individual and scenario. 'fast' runs the
+        SIMD kernel of :mod:`twmr_core.fast` (about 10x faster; it agrees with 'plain' to
+        rounding, and covers everything but the DC motor model and measurement noise). 'auto'
+        takes 'fast' where it applies and 'plain' otherwise.
 
     Returns
     -------
     ndarray, shape (n_individuals, n_scenarios, N_METRICS) — columns in ``METRIC_NAMES`` order.
     A diverged run has ``diverged = 1`` and the penalty ITAE; it never raises.
     """
+    if kernel not in ("auto", "fast", "plain"):
+        raise ValueError(f"kernel must be 'auto', 'fast' or 'plain', got {kernel!r}")
     code, options, nominal = _kernel_inputs(controller, options, nominal)
     g = gains_to_kernel(controller, np.atleast_2d(np.asarray(gains, dtype=float)))
     packed = scenarios if isinstance(scenarios, PackedScenarios) else pack_scenarios(
         scenarios, nominal)
     out = np.zeros((g.shape[0], packed.n_scenarios, N_METRICS))
+    if kernel != "plain":
+        from . import fast
+
+        if fast.supports(packed.plants, packed.noises, options.membership):
+            fast.run_batch(code, g, options.to_array(), options.membership, nominal.to_array(),
+                           packed, out)
+            return out
+        if kernel == "fast":
+            raise ValueError("kernel='fast' does not cover the DC motor model, measurement "
+                             "noise or a degenerate membership triangle; use 'auto' or 'plain'")
     _batch(code, g, options.to_array(), options.membership, nominal.to_array(), packed.plants,
            packed.q0s, packed.dts, packed.ns, packed.refs, packed.dists, packed.noises, out)
     return out

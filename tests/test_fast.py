@@ -1,0 +1,203 @@
+"""The fast SIMD batch kernel (twmr_core.fast) against the reference step loop (simulation._run).
+
+Only agreement is tested here, never speed (that is `twmr bench`).
+
+Agreement is to rounding, not bit for bit: the fast kernel uses polynomial sine, cosine and
+exponential, trigonometric identities, reciprocals and FMA, each within about an ulp. Where a
+closed loop is well-conditioned that moves no metric by more than ~1e-11. Where it is chaotic (a
+random gain vector often makes the discrete loop chaotic), a one-ulp change of anything moves
+the metrics by far more than 1e-9 in the reference kernel itself, so no re-implementation could
+match it there. The random-gain tests therefore first measure each run's conditioning with the
+reference kernel alone (gains changed by one ulp) and require 1e-9 agreement on every run that
+is well-conditioned.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from twmr_core import fast
+from twmr_core.disturbances import sinusoid, step
+from twmr_core.metrics import METRIC_NAMES
+from twmr_core.params import DEFAULT_GAINS, TABLE_4_1, ControllerOptions, RobotParams
+from twmr_core.simulation import THESIS_SCENARIOS, Scenario, evaluate_batch, pack_scenarios
+
+RTOL = 1e-9
+ATOL = 1e-12  # [m, rad, ...]: a physically negligible floor for metrics that converge to 0
+IDX = {name: j for j, name in enumerate(METRIC_NAMES)}
+# SPEC §9 default GA bounds
+LO = np.array([0.01, 0.01, 0.01, 0, 0, 0, 0, 0, 0, 0, 0], float)
+HI = np.array([10, 10, 10, 10, 10, 100, 10, 10, 100, 10, 10], float)
+LO_KAN = np.r_[LO[:3], LO[5:]]
+HI_KAN = np.r_[HI[:3], HI[5:]]
+
+
+def mismatch(a, b, rtol=RTOL, atol=ATOL):
+    """Boolean array: where a and b differ by more than rtol (relative) + atol; NaN == NaN."""
+    with np.errstate(invalid="ignore"):
+        close = np.abs(a - b) <= atol + rtol * np.maximum(np.abs(a), np.abs(b))
+    return ~(close | (np.isnan(a) & np.isnan(b)) | (a == b))
+
+
+def assert_agree(fast_out, plain_out, rtol=RTOL):
+    bad = mismatch(fast_out, plain_out, rtol)
+    if bad.any():
+        i, s, m = np.argwhere(bad)[0]
+        raise AssertionError(f"{bad.sum()} metric values differ, first: individual {i}, "
+                             f"scenario {s}, {METRIC_NAMES[m]}: fast {fast_out[i, s, m]!r} "
+                             f"vs plain {plain_out[i, s, m]!r}")
+
+
+def random_gains(controller, n, seed):
+    rng = np.random.default_rng(seed)
+    lo, hi = (LO_KAN, HI_KAN) if controller == "kanayama" else (LO, HI)
+    return lo + (hi - lo) * rng.random((n, lo.size))
+
+
+def conditioned(controller, gains, scenarios, plain, **kw):
+    """(n_ind, n_scen) mask of the runs whose reference metrics move by less than 1e-11 when
+    every gain changes by one ulp."""
+    nudged = evaluate_batch(controller, gains * (1.0 + 2.0**-52), scenarios, kernel="plain", **kw)
+    return ~mismatch(plain, nudged, rtol=1e-11).any(axis=2)
+
+
+@pytest.mark.parametrize("controller", ["afsmc", "smc", "kanayama"])
+def test_default_gains_on_the_thesis_scenarios(controller):
+    g = np.array([DEFAULT_GAINS[controller]])
+    fast_out = evaluate_batch(controller, g, THESIS_SCENARIOS, kernel="fast")
+    plain_out = evaluate_batch(controller, g, THESIS_SCENARIOS, kernel="plain")
+    assert_agree(fast_out, plain_out)
+    if controller == "smc":  # Table 5.1 diverges on both q0 = [., ., pi/2] cases (a finding)
+        assert fast_out[0, :, IDX["diverged"]].tolist() == [0.0, 1.0, 0.0, 1.0]
+
+
+def test_spec_check_value():
+    sc = [Scenario("eight", (1.0, 2.0, math.pi / 2))]
+    m = evaluate_batch("afsmc", [DEFAULT_GAINS["afsmc"]], sc, kernel="fast")[0, 0]
+    assert m[IDX["n_samples"]] == 5001
+    assert m[IDX["itae"]] == pytest.approx(3.85258152, rel=1e-6)
+    assert m[IDX["rms_e_pos"]] == pytest.approx(0.70918380, rel=1e-6)
+    assert m[IDX["rms_e_x"]] == pytest.approx(0.46091119, rel=1e-6)
+    assert m[IDX["rms_e_theta"]] == pytest.approx(0.95339665, rel=1e-6)
+    assert m[IDX["final_e_pos"]] == pytest.approx(0.01196182, rel=1e-6)
+
+
+@pytest.mark.parametrize("controller,seed", [("afsmc", 1), ("smc", 2), ("kanayama", 3)])
+def test_random_gains_in_the_ga_bounds(controller, seed):
+    gains = random_gains(controller, 40, seed)
+    plain = evaluate_batch(controller, gains, THESIS_SCENARIOS, kernel="plain")
+    fast_out = evaluate_batch(controller, gains, THESIS_SCENARIOS, kernel="fast")
+    good = conditioned(controller, gains, THESIS_SCENARIOS, plain)
+    assert good.mean() > 0.5  # the filter keeps most runs ...
+    assert_agree(fast_out[good][:, None], plain[good][:, None])
+    diverged = plain[..., IDX["diverged"]] == 1.0
+    if controller == "smc":  # ... and many diverging ones (random AFSMC ones are all chaotic)
+        assert (good & diverged).sum() > 40
+    # every run, chaotic or not, is a well-formed result
+    fdiv = fast_out[..., IDX["diverged"]] == 1.0
+    assert np.all(fast_out[fdiv][:, IDX["itae"]] == 1e12)
+    assert np.all(np.isfinite(fast_out[~fdiv][:, IDX["itae"]]))
+    n_samples = fast_out[..., IDX["n_samples"]]
+    assert np.all((n_samples >= 1) & (n_samples <= 5001))
+    assert np.all(fast_out[~fdiv][:, IDX["n_samples"]] == 5001)
+
+
+@pytest.mark.parametrize("anti_windup", ["none", "clamp", "backcalc"])
+def test_saturation_and_anti_windup(anti_windup):
+    plant = RobotParams(saturation=True)
+    opts = ControllerOptions(anti_windup=anti_windup)
+    gains = np.vstack([DEFAULT_GAINS["afsmc"], random_gains("afsmc", 15, 4)])
+    kw = {"nominal": plant, "options": opts}
+    plain = evaluate_batch("afsmc", gains, THESIS_SCENARIOS, kernel="plain", **kw)
+    fast_out = evaluate_batch("afsmc", gains, THESIS_SCENARIOS, kernel="fast", **kw)
+    good = conditioned("afsmc", gains, THESIS_SCENARIOS, plain, **kw)
+    # the limit is really active in the runs compared (with back-calculation, the thesis gains
+    # chatter chaotically at the limit: 1 ulp moves the reference's ITAE by 3 %)
+    assert (plain[..., IDX["saturated_samples"]][good] > 100).sum() >= 20
+    assert_agree(fast_out[good][:, None], plain[good][:, None])
+
+
+def test_disturbance_plant_mismatch_and_other_horizons():
+    n1, n2 = 2000, 1500
+    d = step(n1, 1e-3, amplitude=(30.0, 2.0), t0=0.5) + sinusoid(n1, 1e-3, (10.0, 1.0), 0.7)
+    scen = [Scenario("eight", (1.0, 2.0, math.pi / 2), T=2.0, disturbance=d),
+            Scenario("line", (0.5, -0.5, 0.3), T=3.0, dt=2e-3, plant=RobotParams(m=140.0, I=17.0)),
+            Scenario("circle", (0.0, 0.0, 0.0), T=1.5)]
+    assert [sc.n for sc in scen] == [n1, n2, n2]
+    gains = np.vstack([DEFAULT_GAINS["afsmc"], random_gains("afsmc", 10, 5)])
+    plain = evaluate_batch("afsmc", gains, scen, kernel="plain")
+    fast_out = evaluate_batch("afsmc", gains, scen, kernel="fast")
+    good = conditioned("afsmc", gains, scen, plain)
+    assert good[0].all()
+    assert_agree(fast_out[good][:, None], plain[good][:, None])
+    assert fast_out[0, :, IDX["n_samples"]].tolist() == [2001, 1501, 1501]
+
+
+def test_custom_membership_table():
+    mf = TABLE_4_1.copy()
+    mf[0, 1:6] *= 1.7  # wider interior triangles for sigma*_1
+    mf[1, 3] = [-0.1, 0.05, 0.2]  # an asymmetric zero triangle for sigma*_2
+    opts = ControllerOptions(membership=mf)
+    g = np.array([DEFAULT_GAINS["afsmc"]])
+    assert_agree(evaluate_batch("afsmc", g, THESIS_SCENARIOS, options=opts, kernel="fast"),
+                 evaluate_batch("afsmc", g, THESIS_SCENARIOS, options=opts, kernel="plain"))
+
+
+def test_result_does_not_depend_on_the_batch_or_the_thread_split():
+    gains = random_gains("afsmc", 70, 6)  # 3 blocks, the last one partial
+    packed = pack_scenarios(THESIS_SCENARIOS)
+    whole = evaluate_batch("afsmc", gains, packed, kernel="fast")
+    alone = np.concatenate([evaluate_batch("afsmc", gains[i:i + 1], packed, kernel="fast")
+                            for i in (0, 33, 69)])
+    np.testing.assert_array_equal(alone, whole[[0, 33, 69]])
+    opts = ControllerOptions()
+    out = np.zeros_like(whole)
+    fast.run_batch(1, gains, opts.to_array(), opts.membership, RobotParams().to_array(), packed,
+                   out, n_threads=3)
+    np.testing.assert_array_equal(out, whole)
+
+
+def test_out_of_range_lanes_fall_back_to_the_reference_kernel():
+    # |theta| > TH_LIM from the start: every lane is redone with _run, bit for bit
+    scen = [Scenario("line", (0.0, 0.0, 2.0 * fast.TH_LIM))]
+    gains = random_gains("smc", 5, 7)
+    opts = ControllerOptions()
+    packed = pack_scenarios(scen)
+    out = np.zeros((5, 1, len(METRIC_NAMES)))
+    n_redo = fast.run_batch(0, gains, opts.to_array(), opts.membership,
+                            RobotParams().to_array(), packed, out)
+    assert n_redo == 5
+    np.testing.assert_array_equal(out, evaluate_batch("smc", gains, scen, kernel="plain"))
+
+
+def test_auto_falls_back_where_fast_does_not_apply():
+    g = [DEFAULT_GAINS["afsmc"]]
+    motor = [Scenario("eight", (1.0, 2.0, math.pi / 2), T=0.5, plant=RobotParams(motor=True))]
+    rng = np.random.default_rng(0)
+    noisy = [Scenario("line", (0.0, 0.0, 0.0), T=0.5, noise=1e-3 * rng.standard_normal((501, 5)))]
+    for scen in (motor, noisy):
+        np.testing.assert_array_equal(evaluate_batch("afsmc", g, scen, kernel="auto"),
+                                      evaluate_batch("afsmc", g, scen, kernel="plain"))
+        with pytest.raises(ValueError, match="kernel='fast'"):
+            evaluate_batch("afsmc", g, scen, kernel="fast")
+    with pytest.raises(ValueError, match="kernel must be"):
+        evaluate_batch("afsmc", g, THESIS_SCENARIOS, kernel="simd")
+
+
+def test_elementary_functions_are_within_an_ulp_or_two():
+    rng = np.random.default_rng(8)
+    x = np.concatenate([rng.uniform(-10, 10, 20000), rng.uniform(-fast.TH_LIM, fast.TH_LIM, 2000)])
+    c, s = np.array([fast._sincos(v) for v in x]).T
+    # absolute error against the unit scale of sine and cosine
+    assert np.max(np.abs(c - np.cos(x))) < 4e-16 and np.max(np.abs(s - np.sin(x))) < 4e-16
+    d = rng.uniform(-fast.D_LIM, fast.D_LIM, 5000)
+    assert np.max(np.abs(np.array([fast._kcos(v) for v in d]) - np.cos(d))) < 2.3e-16
+    assert np.max(np.abs(np.array([fast._ksin(v) for v in d]) - np.sin(d))
+                  / np.spacing(np.abs(np.sin(d)))) <= 2
+    e = np.concatenate([rng.uniform(-700, 700, 20000), rng.uniform(-5, 5, 20000)])
+    y = np.array([fast._exp(v) for v in e])
+    assert np.max(np.abs(y - np.exp(e)) / np.spacing(np.exp(e))) <= 2
+    assert fast._exp(-800.0) == 0.0 and fast._exp(720.0) == math.inf
+    assert math.isnan(fast._exp(math.nan)) and fast._exp(0.0) == 1.0
+    assert np.isfinite(fast._exp(709.7)) and fast._exp(-744.0) > 0.0
