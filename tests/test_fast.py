@@ -201,3 +201,30 @@ def test_elementary_functions_are_within_an_ulp_or_two():
     assert fast._exp(-800.0) == 0.0 and fast._exp(720.0) == math.inf
     assert math.isnan(fast._exp(math.nan)) and fast._exp(0.0) == 1.0
     assert np.isfinite(fast._exp(709.7)) and fast._exp(-744.0) > 0.0
+
+
+def test_the_step_loops_are_vectorised():
+    """The loops over a block's lanes must compile to packed SIMD code (a helper that stops
+    being inlined silently turns them scalar and 3x slower). Checked on the assembly of fresh,
+    uncached compilations; no timing."""
+    import re
+
+    from numba import njit
+
+    B = fast.BLOCK
+    m = np.zeros(fast.NW * B)
+    gb = np.ones(fast.NG * B)
+    fz = fast._membership(TABLE_4_1)
+    cp = fast._consts(ControllerOptions().to_array(), RobotParams().to_array(),
+                      RobotParams().to_array(), 1e-3)
+    rs = (0.1, 0.2, 0.3, 1.0, 0.1, 0.9, 0.4)
+    calls = [(fast._plant, (m, m.copy(), gb, cp, 3, 0.003, (0.0,) * 6)),
+             (fast._law_afsmc, (m, m.copy(), gb, fz, cp, rs)),
+             (fast._law_smc, (m, m.copy(), gb, fz, cp, rs))]
+    for disp, args in calls:
+        opts = {k: v for k, v in disp.targetoptions.items() if k not in ("cache", "nopython")}
+        fresh = njit(**opts)(disp.py_func)
+        fresh(*args)
+        asm = "".join(fresh.inspect_asm().values())
+        packed = len(re.findall(r"\bv(?:mul|add|sub|fmadd\d+)pd\s+%[yz]mm", asm))
+        assert packed > 50, f"{disp.__name__}: {packed} packed double instructions"

@@ -182,7 +182,9 @@ def _sincos(x):
     return cs, sn
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+# inline="always": this one is past LLVM's own inlining threshold, and a call in a loop
+# body stops the vectoriser
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
 def _exp(x):
     """exp x, branch-free: Cody-Waite reduction, degree-13 Taylor polynomial, 2^k from a table."""
     xc = x if x > -746.0 else -746.0  # also maps NaN to a safe table index

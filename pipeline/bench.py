@@ -1,0 +1,485 @@
+"""Benchmark the simulator and the GA (issue 5); print a table, write <out>/bench.parquet.
+
+Every figure is measured in this run next to its baseline and reported with the ratio, so that
+a loaded machine moves both alike. Times are the best of several repeats (wall clock).
+
+Sections
+--------
+kernel      ns per individual-step: the fast SIMD batch kernel (twmr_core.fast) against the
+            jitted reference loop (simulation._run through _batch), against _run.py_func (the
+            Python loop calling jitted helpers) and against pure Python (a subprocess with
+            NUMBA_DISABLE_JIT=1); the last two on a short horizon
+population  one population (30 x the four thesis scenarios x 5 s = 600,000 individual-steps):
+            1 thread; 2 threads splitting the (scenario, block) work items; 2 threads and 2
+            processes splitting rows (pipeline.parallel.BatchEvaluator)
+ga          one default GA run (30 x 30), its wall time split into evaluation and GA overhead;
+            the whole `make tune` batch (2 controllers x 5 seeds)
+scaling     population 30, 300, 3000 and T = 5, 10, 20 s (ns per individual-step stays flat if
+            the cost is linear)
+compile     the first call in a fresh process: cold (empty NUMBA_CACHE_DIR) and cached
+memory      peak RSS of a process that evaluates 30 or 3000 individuals
+
+Targets (issue 5): <= 40 ns per individual-step per core; <= 12 ms per population on 2 cores;
+<= 0.5 s per GA run; <= 10 s for `make tune`; 3000 individuals within 50 MB of 30.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+TARGET_NS = 40.0          # per individual-step per core [ns]
+TARGET_POP_MS = 12.0      # one population on 2 cores [ms]
+TARGET_GA_S = 0.5         # one GA run [s]
+TARGET_TUNE_S = 10.0      # `make tune` [s]
+TARGET_RSS_MB = 50.0      # 3000 vs 30 individuals [MB]
+
+
+def add_arguments(p):
+    p.add_argument("--out", default="results/bench", help="output folder (default: %(default)s)")
+    p.add_argument("--config", default="experiments/thesis.toml",
+                   help="experiment for the GA rows; the built-in defaults if the file is "
+                        "missing (default: %(default)s)")
+    p.add_argument("--repeats", type=int, default=5, help="repeats per timing (default: 5)")
+    p.add_argument("--quick", action="store_true",
+                   help="small sizes and no `make tune` row: a smoke test, not the targets")
+
+
+# --------------------------------------------------------------------------------------------
+# Helpers
+# --------------------------------------------------------------------------------------------
+
+
+def _best(fn, repeats: int) -> float:
+    """Best wall time [s] of ``repeats`` calls of ``fn``."""
+    best = math.inf
+    for _ in range(max(1, repeats)):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def _subprocess(code: str, env_extra: dict, timeout: float = 600.0) -> tuple:
+    """Run ``code`` in a fresh interpreter; return (its last stdout line as JSON, wall [s])."""
+    env = dict(os.environ)
+    env.update(env_extra)
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env=env, timeout=timeout, cwd=Path(__file__).resolve().parent.parent)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(f"benchmark subprocess failed:\n{proc.stderr[-2000:]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1]), wall
+
+
+class _Table:
+    def __init__(self):
+        self.rows = []
+
+    def add(self, section, item, value, unit, baseline=None, ratio=None, target=None,
+            met=None, note=""):
+        self.rows.append({"section": section, "item": item, "value": float(value), "unit": unit,
+                          "baseline": None if baseline is None else float(baseline),
+                          "ratio": None if ratio is None else float(ratio),
+                          "target": None if target is None else float(target),
+                          "met": met, "note": note})
+
+    def frame(self):
+        import pandas as pd
+
+        df = pd.DataFrame(self.rows)
+        return df.astype({"baseline": float, "ratio": float, "target": float})
+
+    def text(self) -> str:
+        def num(x, unit=""):
+            if x is None or (isinstance(x, float) and math.isnan(x)):
+                return ""
+            return f"{x:,.4g}{unit}"
+
+        head = (f"{'section':<10} {'item':<52} {'value':>12} {'unit':<6} {'baseline':>10} "
+                f"{'ratio':>8} {'target':>8} {'met':<4} note")
+        lines = [head, "-" * len(head)]
+        for r in self.rows:
+            met = "" if r["met"] is None else ("yes" if r["met"] else "NO")
+            lines.append(f"{r['section']:<10} {r['item']:<52} {num(r['value']):>12} "
+                         f"{r['unit']:<6} {num(r['baseline']):>10} {num(r['ratio'], 'x'):>8} "
+                         f"{num(r['target']):>8} {met:<4} {r['note']}")
+        return "\n".join(lines)
+
+
+def _experiment(path: str):
+    from pipeline.config import experiment_from_dict, load_experiment
+
+    return load_experiment(path) if Path(path).exists() else experiment_from_dict({})
+
+
+def _population(controller: str, n: int, seed: int = 0) -> np.ndarray:
+    """Random genes inside the SPEC §9 default bounds (the GA's starting distribution)."""
+    from pipeline.config import experiment_from_dict
+
+    b = experiment_from_dict({}).bounds_array(controller)
+    rng = np.random.default_rng(seed)
+    return b[:, 0] + (b[:, 1] - b[:, 0]) * rng.random((n, b.shape[0]))
+
+
+class _FastThreads:
+    """Evaluator (genes -> metrics) that splits the fast kernel's (scenario, block) work items
+    over threads; the alternative to splitting rows."""
+
+    def __init__(self, controller, packed, nominal, options, n_threads):
+        from twmr_core.params import controller_code
+
+        self.code, self.controller, self.packed = controller_code(controller), controller, packed
+        self.nominal, self.options, self.n_threads = nominal, options, n_threads
+
+    def __call__(self, genes):
+        from twmr_core import fast
+        from twmr_core.metrics import N_METRICS
+        from twmr_core.params import gains_to_kernel
+
+        g = gains_to_kernel(self.controller, np.atleast_2d(np.asarray(genes, dtype=float)))
+        out = np.zeros((g.shape[0], self.packed.n_scenarios, N_METRICS))
+        fast.run_batch(self.code, g, self.options.to_array(), self.options.membership,
+                       self.nominal.to_array(), self.packed, out, n_threads=self.n_threads)
+        return out
+
+
+class _Timed:
+    """Wrap an evaluator and add up the wall time spent in it."""
+
+    def __init__(self, fn):
+        self.fn, self.seconds = fn, 0.0
+
+    def __call__(self, genes):
+        t0 = time.perf_counter()
+        try:
+            return self.fn(genes)
+        finally:
+            self.seconds += time.perf_counter() - t0
+
+
+# --------------------------------------------------------------------------------------------
+# Sections
+# --------------------------------------------------------------------------------------------
+
+
+_PURE_PYTHON = """
+import json, time, numpy as np
+from twmr_core.simulation import Scenario, evaluate_batch
+from twmr_core.params import DEFAULT_GAINS
+sc = [Scenario("eight", (1.0, 2.0, 1.5707963267948966), T={T})]
+g = np.array([DEFAULT_GAINS["afsmc"]])
+evaluate_batch("afsmc", g, [Scenario("eight", (1.0, 2.0, 1.5707963267948966), T=0.002)],
+               kernel="plain")
+best = 1e9
+for _ in range(2):
+    t0 = time.perf_counter(); evaluate_batch("afsmc", g, sc, kernel="plain")
+    best = min(best, time.perf_counter() - t0)
+print(json.dumps({{"seconds": best, "steps": sc[0].n}}))
+"""
+
+
+def _kernel_section(tab, packed, repeats, quick):
+    from twmr_core.params import DEFAULT_GAINS, ControllerOptions, RobotParams, controller_code
+    from twmr_core.simulation import N_LOG, Scenario, _run, evaluate_batch
+
+    n_ind = 30
+    steps = n_ind * int(packed.ns.sum())
+    fast_ns = {}
+    for controller in ("afsmc", "smc"):
+        genes = np.tile(np.asarray(DEFAULT_GAINS[controller], float), (n_ind, 1))
+        evaluate_batch(controller, genes[:1], packed, kernel="fast")
+        evaluate_batch(controller, genes[:1], packed, kernel="plain")
+        t_fast = _best(lambda g=genes, c=controller: evaluate_batch(c, g, packed, kernel="fast"),
+                       repeats)
+        t_plain = _best(lambda g=genes, c=controller: evaluate_batch(c, g, packed,
+                                                                     kernel="plain"),
+                        max(1, repeats // 2))
+        ns_f, ns_p = t_fast / steps * 1e9, t_plain / steps * 1e9
+        fast_ns[controller] = ns_f
+        tab.add("kernel", f"{controller}: fast batch, 1 thread", ns_f, "ns", baseline=ns_p,
+                ratio=ns_p / ns_f, target=TARGET_NS, met=ns_f <= TARGET_NS,
+                note="per individual-step; baseline: jitted reference loop _run")
+    # _run.py_func: the same loop in Python, its helpers still jitted
+    opts, nom = ControllerOptions(), RobotParams()
+    sc = Scenario("eight", (1.0, 2.0, math.pi / 2), T=0.05 if quick else 0.2)
+    args = (controller_code("afsmc"), np.asarray(DEFAULT_GAINS["afsmc"], float),
+            opts.to_array(), opts.membership, nom.to_array(), nom.to_array(),
+            np.array(sc.q0), sc.dt, sc.n, sc.reference(), np.zeros((0, 2)), np.zeros((0, 5)),
+            np.zeros((0, N_LOG)), np.empty(sc.n + 1), np.zeros(18))
+    t_py = _best(lambda: _run.py_func(*args), 2)
+    ns_py = t_py / sc.n * 1e9
+    tab.add("kernel", "afsmc: _run.py_func (jitted helpers)", ns_py, "ns",
+            baseline=fast_ns["afsmc"], ratio=ns_py / fast_ns["afsmc"],
+            note=f"{sc.n} steps; ratio = this / fast")
+    res, _ = _subprocess(_PURE_PYTHON.format(T=0.05 if quick else 0.2),
+                         {"NUMBA_DISABLE_JIT": "1"})
+    ns_pure = res["seconds"] / res["steps"] * 1e9
+    tab.add("kernel", "afsmc: pure Python (NUMBA_DISABLE_JIT=1)", ns_pure, "ns",
+            baseline=fast_ns["afsmc"], ratio=ns_pure / fast_ns["afsmc"],
+            note=f"{res['steps']} steps, subprocess; ratio = this / fast")
+
+
+def _population_section(tab, packed, nominal, options, repeats):
+    from pipeline.parallel import BatchEvaluator
+    from twmr_core.simulation import evaluate_batch
+
+    genes = _population("afsmc", 30, seed=1)
+    steps = genes.shape[0] * int(packed.ns.sum())
+
+    def plain():
+        return evaluate_batch("afsmc", genes, packed, nominal, options, kernel="plain")
+
+    t_plain = _best(plain, max(1, repeats // 2))
+    fast1 = _FastThreads("afsmc", packed, nominal, options, 1)
+    t1 = _best(lambda: fast1(genes), repeats)
+    tab.add("population", "plain kernel, 1 thread", t_plain * 1e3, "ms",
+            note=f"{steps:,} individual-steps (random genes in the GA bounds)")
+    tab.add("population", "fast, 1 thread", t1 * 1e3, "ms", baseline=t_plain * 1e3,
+            ratio=t_plain / t1, note=f"{t1 / steps * 1e9:.1f} ns per individual-step")
+    results = {"fast, 1 thread": t1}
+    fast2 = _FastThreads("afsmc", packed, nominal, options, 2)
+    fast2(genes)
+    results["fast, 2 threads, work items split"] = _best(lambda: fast2(genes), repeats)
+    for backend, label in (("threading", "fast, 2 threads, rows split (BatchEvaluator)"),
+                           ("loky", "fast, 2 processes, rows split (BatchEvaluator)")):
+        with BatchEvaluator("afsmc", packed, nominal, options, n_jobs=2,
+                            backend=backend) as ev:
+            ev(genes)  # start the workers and load their JIT cache
+            ev(genes)
+            results[label] = _best(lambda e=ev: e(genes), repeats)
+    for label, t in list(results.items())[1:]:
+        ns_core = t * 2 / steps * 1e9
+        tab.add("population", label, t * 1e3, "ms", baseline=t1 * 1e3, ratio=t1 / t,
+                target=TARGET_POP_MS, met=t * 1e3 <= TARGET_POP_MS,
+                note=f"{ns_core:.1f} ns per individual-step per core; ratio: speed-up on 1")
+    return results
+
+
+def _ga_section(tab, exp, evaluators, quick):
+    """One GA run per evaluator, and `make tune`."""
+    from pipeline.ga import ExperimentFitness, run_ga
+
+    controller, seed = exp.controllers[0], exp.seeds[0]
+    walls = {}
+    for label, make in evaluators.items():
+        with make() as ev:
+            timed = _Timed(ev)
+            fit = ExperimentFitness(exp, timed)
+            fit(_population(controller, 4))  # warm the workers and the JIT
+            timed.seconds = 0.0
+            t0 = time.perf_counter()
+            res = run_ga(exp, controller, seed, fit)
+            wall = time.perf_counter() - t0
+        walls[label] = wall
+        n = res.n_evaluations
+        tab.add("ga", f"GA run {exp.ga.population}x{exp.ga.generations}, {label}", wall, "s",
+                target=TARGET_GA_S, met=wall <= TARGET_GA_S,
+                note=f"{controller} seed {seed}, {n} evaluations, no checkpoints")
+        tab.add("ga", "  evaluation", timed.seconds, "s", baseline=wall,
+                ratio=timed.seconds / wall, note="ratio: share of the run")
+        tab.add("ga", "  GA overhead (DEAP, selection, variation, bookkeeping)",
+                wall - timed.seconds, "s", baseline=wall, ratio=(wall - timed.seconds) / wall,
+                note=f"{(wall - timed.seconds) / exp.ga.generations * 1e3:.2f} ms per generation")
+    if quick:
+        return walls
+    from pipeline.tune import tune_experiment
+
+    for n_jobs in (1, 2):
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            tune_experiment(exp, tmp, n_jobs=n_jobs, progress=False)
+            wall = time.perf_counter() - t0
+        runs = len(exp.controllers) * len(exp.seeds)
+        tab.add("ga", f"make tune ({runs} GA runs + tables), n_jobs={n_jobs} loky", wall, "s",
+                target=TARGET_TUNE_S, met=wall <= TARGET_TUNE_S,
+                note="pipeline.tune.tune_experiment with checkpoints, as `make tune`")
+    return walls
+
+
+def _scaling_section(tab, scenarios_fn, nominal, options, quick):
+    from twmr_core.simulation import pack_scenarios
+
+    pops = (30, 100, 300) if quick else (30, 300, 3000)
+    horizons = (1.0, 2.0, 4.0) if quick else (5.0, 10.0, 20.0)
+    packed = pack_scenarios(scenarios_fn(horizons[0]), nominal)
+    ev = _FastThreads("afsmc", packed, nominal, options, 1)
+    base = None
+    for n in pops:
+        genes = _population("afsmc", n, seed=2)
+        steps = n * int(packed.ns.sum())
+        t = _best(lambda g=genes: ev(g), 3 if n <= 300 else 1)
+        ns = t / steps * 1e9
+        base = base or ns
+        tab.add("scaling", f"population {n}, T = {horizons[0]:g} s", t * 1e3, "ms",
+                baseline=base, ratio=ns / base,
+                note=f"{ns:.1f} ns per individual-step; ratio: ns/step against the first row")
+    genes = _population("afsmc", 30, seed=2)
+    base = None
+    for T in horizons:
+        p = pack_scenarios(scenarios_fn(T), nominal)
+        e = _FastThreads("afsmc", p, nominal, options, 1)
+        steps = 30 * int(p.ns.sum())
+        t = _best(lambda e=e: e(genes), 3)
+        ns = t / steps * 1e9
+        base = base or ns
+        tab.add("scaling", f"population 30, T = {T:g} s", t * 1e3, "ms", baseline=base,
+                ratio=ns / base,
+                note=f"{ns:.1f} ns per individual-step; ratio: ns/step against the first row")
+
+
+_COMPILE = """
+import json, time
+t0 = time.perf_counter()
+import numpy as np
+from twmr_core.simulation import THESIS_SCENARIOS, Scenario, evaluate_batch
+from twmr_core.params import DEFAULT_GAINS
+t_import = time.perf_counter() - t0
+sc = [Scenario(s.trajectory, s.q0, T=0.01) for s in THESIS_SCENARIOS]
+out = {"import": t_import}
+for kernel in ("fast", "plain"):
+    t0 = time.perf_counter()
+    for c in ("afsmc", "smc"):
+        evaluate_batch(c, np.array([DEFAULT_GAINS[c]]), sc, kernel=kernel)
+    out[kernel] = time.perf_counter() - t0
+print(json.dumps(out))
+"""
+
+_RSS = """
+import json, resource, numpy as np
+from twmr_core.simulation import THESIS_SCENARIOS, evaluate_batch, pack_scenarios
+from twmr_core.params import DEFAULT_GAINS
+packed = pack_scenarios(THESIS_SCENARIOS)
+evaluate_batch("afsmc", np.array([DEFAULT_GAINS["afsmc"]]), packed)
+before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+genes = np.tile(np.array(DEFAULT_GAINS["afsmc"]), ({n}, 1))
+m = evaluate_batch("afsmc", genes, packed)
+after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+print(json.dumps({{"before_kb": before, "after_kb": after, "shape": list(m.shape)}}))
+"""
+
+
+def _compile_section(tab):
+    with tempfile.TemporaryDirectory() as cache:
+        env = {"NUMBA_CACHE_DIR": cache}
+        cold, wall_cold = _subprocess(_COMPILE, env)
+        warm, wall_warm = _subprocess(_COMPILE, env)
+    for kernel in ("fast", "plain"):
+        tab.add("compile", f"{kernel} kernel (afsmc + smc), cold cache", cold[kernel], "s",
+                note="first calls in a process with an empty NUMBA_CACHE_DIR")
+        tab.add("compile", f"{kernel} kernel (afsmc + smc), cached", warm[kernel], "s",
+                baseline=cold[kernel], ratio=cold[kernel] / warm[kernel],
+                note="second process, same cache; ratio: cold / cached")
+    tab.add("compile", "whole process, cold / cached", wall_cold, "s", baseline=wall_warm,
+            ratio=wall_cold / wall_warm, note=f"cached process: {wall_warm:.2f} s "
+                                               f"(import {warm['import']:.2f} s)")
+
+
+def _memory_section(tab, quick):
+    sizes = (30, 300) if quick else (30, 3000)
+    peak = {}
+    for n in sizes:
+        res, _ = _subprocess(_RSS.format(n=n), {})
+        peak[n] = res["after_kb"] / 1024.0
+    small, big = sizes
+    diff = peak[big] - peak[small]
+    tab.add("memory", f"peak RSS, {small} individuals x 4 scenarios", peak[small], "MB")
+    tab.add("memory", f"peak RSS, {big} individuals x 4 scenarios", peak[big], "MB",
+            baseline=peak[small], ratio=peak[big] / peak[small])
+    tab.add("memory", f"  difference {big} - {small}", diff, "MB", target=TARGET_RSS_MB,
+            met=diff <= TARGET_RSS_MB, note="no time series are kept (online settling time)")
+
+
+# --------------------------------------------------------------------------------------------
+# Command
+# --------------------------------------------------------------------------------------------
+
+
+def run(args) -> int:
+    from pipeline.cli import UserError
+    from pipeline.parallel import BatchEvaluator
+    from pipeline.storage import provenance, write_table
+    from twmr_core import fast
+    from twmr_core.simulation import THESIS_SCENARIOS, Scenario, pack_scenarios
+
+    if args.repeats < 1:
+        raise UserError(f"--repeats must be >= 1, got {args.repeats}")
+    out = Path(args.out)
+    exp = _experiment(args.config)
+    nominal, options = exp.nominal, exp.options
+    packed = pack_scenarios(exp.fitness_scenarios(), nominal)
+    if not fast.supports(packed.plants, packed.noises, options.membership):
+        raise UserError(f"{args.config}: the fast kernel does not cover this experiment (DC "
+                        "motor or measurement noise); the benchmark measures it")
+    thesis = pack_scenarios(THESIS_SCENARIOS, nominal)
+    tab = _Table()
+    t_start = time.perf_counter()
+    load0 = os.getloadavg()
+
+    def step(name, fn, *a):
+        t0 = time.perf_counter()
+        print(f"twmr bench: {name} ...", file=sys.stderr, flush=True)
+        r = fn(*a)
+        print(f"twmr bench: {name} done in {time.perf_counter() - t0:.1f} s", file=sys.stderr,
+              flush=True)
+        return r
+
+    step("kernel", _kernel_section, tab, thesis, args.repeats, args.quick)
+    pop = step("population", _population_section, tab, thesis, nominal, options, args.repeats)
+    best2 = min((k for k in pop if "2 " in k), key=pop.get)
+    evaluators = {
+        "1 thread": lambda: _NullContext(_FastThreads(exp.controllers[0], packed, nominal,
+                                                      options, 1)),
+        "2 threads, work items split": lambda: _NullContext(
+            _FastThreads(exp.controllers[0], packed, nominal, options, 2)),
+        "2 processes (loky, rows split)": lambda: BatchEvaluator(
+            exp.controllers[0], packed, nominal, options, n_jobs=2, backend="loky"),
+    }
+    step("ga", _ga_section, tab, exp, evaluators, args.quick)
+
+    def scenarios_fn(T):
+        return [Scenario(s.trajectory, s.q0, T=T, dt=s.dt, plant=s.plant) for s in
+                exp.fitness_scenarios()]
+
+    step("scaling", _scaling_section, tab, scenarios_fn, nominal, options, args.quick)
+    step("compile", _compile_section, tab)
+    step("memory", _memory_section, tab, args.quick)
+
+    load1 = os.getloadavg()
+    text = tab.text()
+    print(text)
+    print(f"\nfastest 2-core split per generation: {best2} ({pop[best2] * 1e3:.2f} ms); "
+          f"load average {load0[0]:.2f} -> {load1[0]:.2f} on {os.cpu_count()} CPUs; "
+          f"bench wall {time.perf_counter() - t_start:.0f} s")
+    meta = provenance(exp.to_dict(), command="twmr bench", quick=bool(args.quick),
+                      repeats=args.repeats, cpu_count=os.cpu_count(),
+                      load_average=[load0[0], load1[0]], fastest_2core_split=best2,
+                      block=fast.BLOCK, targets={"ns_per_step": TARGET_NS,
+                                                 "population_ms": TARGET_POP_MS,
+                                                 "ga_s": TARGET_GA_S, "tune_s": TARGET_TUNE_S,
+                                                 "rss_mb": TARGET_RSS_MB})
+    path = write_table(tab.frame(), out / "bench.parquet", meta)
+    print(f"wrote {path}")
+    return 0
+
+
+class _NullContext:
+    """A context manager around an evaluator that needs no setup."""
+
+    def __init__(self, fn):
+        self.fn = fn
+
+    def __enter__(self):
+        return self.fn
+
+    def __exit__(self, *exc):
+        return False
