@@ -133,13 +133,28 @@ def _population(controller: str, n: int, seed: int = 0) -> np.ndarray:
 
 class _FastThreads:
     """Evaluator (genes -> metrics) that splits the fast kernel's (scenario, block) work items
-    over threads; the alternative to splitting rows."""
+    over a thread pool kept open across calls; the alternative to splitting rows. A context
+    manager (closes the pool)."""
 
     def __init__(self, controller, packed, nominal, options, n_threads):
+        from concurrent.futures import ThreadPoolExecutor
+
         from twmr_core.params import controller_code
 
         self.code, self.controller, self.packed = controller_code(controller), controller, packed
         self.nominal, self.options, self.n_threads = nominal, options, n_threads
+        self.pool = ThreadPoolExecutor(n_threads) if n_threads > 1 else None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self):
+        if self.pool is not None:
+            self.pool.shutdown()
+            self.pool = None
 
     def __call__(self, genes):
         from twmr_core import fast
@@ -149,7 +164,8 @@ class _FastThreads:
         g = gains_to_kernel(self.controller, np.atleast_2d(np.asarray(genes, dtype=float)))
         out = np.zeros((g.shape[0], self.packed.n_scenarios, N_METRICS))
         fast.run_batch(self.code, g, self.options.to_array(), self.options.membership,
-                       self.nominal.to_array(), self.packed, out, n_threads=self.n_threads)
+                       self.nominal.to_array(), self.packed, out, n_threads=self.n_threads,
+                       executor=self.pool)
         return out
 
 
@@ -247,9 +263,9 @@ def _population_section(tab, packed, nominal, options, repeats):
     tab.add("population", "fast, 1 thread", t1 * 1e3, "ms", baseline=t_plain * 1e3,
             ratio=t_plain / t1, note=f"{t1 / steps * 1e9:.1f} ns per individual-step")
     results = {"fast, 1 thread": t1}
-    fast2 = _FastThreads("afsmc", packed, nominal, options, 2)
-    fast2(genes)
-    results["fast, 2 threads, work items split"] = _best(lambda: fast2(genes), repeats)
+    with _FastThreads("afsmc", packed, nominal, options, 2) as fast2:
+        fast2(genes)
+        results["fast, 2 threads, work items split"] = _best(lambda: fast2(genes), repeats)
     for backend, label in (("threading", "fast, 2 threads, rows split (BatchEvaluator)"),
                            ("loky", "fast, 2 processes, rows split (BatchEvaluator)")):
         with BatchEvaluator("afsmc", packed, nominal, options, n_jobs=2,
@@ -437,10 +453,9 @@ def run(args) -> int:
     pop = step("population", _population_section, tab, thesis, nominal, options, args.repeats)
     best2 = min((k for k in pop if "2 " in k), key=pop.get)
     evaluators = {
-        "1 thread": lambda: _NullContext(_FastThreads(exp.controllers[0], packed, nominal,
-                                                      options, 1)),
-        "2 threads, work items split": lambda: _NullContext(
-            _FastThreads(exp.controllers[0], packed, nominal, options, 2)),
+        "1 thread": lambda: _FastThreads(exp.controllers[0], packed, nominal, options, 1),
+        "2 threads, work items split": lambda: _FastThreads(exp.controllers[0], packed, nominal,
+                                                            options, 2),
         "2 processes (loky, rows split)": lambda: BatchEvaluator(
             exp.controllers[0], packed, nominal, options, n_jobs=2, backend="loky"),
     }
@@ -471,15 +486,3 @@ def run(args) -> int:
     print(f"wrote {path}")
     return 0
 
-
-class _NullContext:
-    """A context manager around an evaluator that needs no setup."""
-
-    def __init__(self, fn):
-        self.fn = fn
-
-    def __enter__(self):
-        return self.fn
-
-    def __exit__(self, *exc):
-        return False

@@ -218,7 +218,8 @@ def test_the_step_loops_are_vectorised():
     cp = fast._consts(ControllerOptions().to_array(), RobotParams().to_array(),
                       RobotParams().to_array(), 1e-3)
     rs = (0.1, 0.2, 0.3, 1.0, 0.1, 0.9, 0.4)
-    calls = [(fast._plant, (m, m.copy(), gb, cp, 3, 0.003, (0.0,) * 6)),
+    calls = [(fast._control, (m, m.copy(), gb, cp, 3, 0.003)),
+             (fast._rk4, (m, m.copy(), cp, (0.0,) * 6)),
              (fast._law_afsmc, (m, m.copy(), gb, fz, cp, rs)),
              (fast._law_smc, (m, m.copy(), gb, fz, cp, rs))]
     for disp, args in calls:

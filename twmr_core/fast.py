@@ -23,13 +23,14 @@ How it is fast
 - ``fastmath={"contract"}`` only: LLVM may fuse a multiply and an add into one FMA (one rounding
   instead of two). No reassociation, and NaN and inf keep their IEEE meaning.
 
-Each step is two SIMD loops over the block: the kinematic law (one loop per controller), then
-NPID, computed torque, limits, metrics and RK4 (one loop). A lane that leaves the polynomials'
-range (|theta| > ``TH_LIM``, or a stage rotation |h k_omega| > ``D_LIM``, i.e. |omega| beyond
-about 785 rad/s at dt = 1 ms) is dropped from the block and its whole run is redone with the
-reference kernel ``simulation._run``. A diverged lane is finished at once, as the reference
-stops, and then idles on a benign state. The settling time is tracked online (see ``_finish``),
-so memory is O(individuals x scenarios): no time series is stored.
+Each step is three SIMD loops over the block: the kinematic law (one loop per controller); NPID,
+computed torque, limits and metrics; RK4. A lane whose RK4 stage rotation |h k_omega| exceeds
+``D_LIM`` (|omega| beyond about 785 rad/s at dt = 1 ms) redoes that step with ``_sincos`` of the
+stage headings themselves. A lane whose heading leaves the range of the reduction (|theta| >
+``TH_LIM`` = 1.6e6 rad) is dropped from the block and its whole run is redone with the reference
+kernel ``simulation._run``. A diverged lane is finished at once, as the reference stops, and
+then idles on a benign state. The settling time is tracked online (see ``_finish``), so memory
+is O(individuals x scenarios): no time series is stored.
 
 Results agree with the reference to rounding (1e-11 relative or better) where the run is
 well-conditioned. Where the closed loop is chaotic, a one-ulp change of anything, in either
@@ -106,8 +107,9 @@ BLOCK = 32  # individuals per SIMD block (a multiple of the vector width)
  W_ITAE, W_IAE, W_ISE, W_EFF, W_MAXTAU, W_NSAT, W_CHAT, W_GUARD, W_EPOS) = range(29)
 W_B1 = 29          # beta_1j, j = 0..6
 W_B2 = 36          # beta_2j
-(W_C, W_S, W_EX, W_EY, W_ETH, W_XE, W_YE, W_VC, W_WC, W_FIXK, W_FIXP, W_DEAD) = range(43, 55)
-NW = 55
+(W_C, W_S, W_EX, W_EY, W_ETH, W_XE, W_YE, W_VC, W_WC, W_FIXK, W_FIXP, W_DEAD, W_TA,
+ W_TB) = range(43, 57)
+NW = 57
 # Rows of the lane gain buffer.
 (G_L1, G_L2, G_L3, G_K1, G_K2, G_KP1, G_KI1, G_KD1, G_KP2, G_KI2, G_KD2,
  G_L1SQ, G_INVL1, G_BC1, G_BC2) = range(15)
@@ -116,11 +118,11 @@ NG = 15
 NFZ = 4
 _HUGE = 1e300
 
-TH_LIM = 8.0e5            # |theta| [rad] below which the Cody-Waite reduction is exact
+TH_LIM = 1.6e6            # |angle| [rad] below which the Cody-Waite reduction is exact
 D_LIM = 0.785             # |rotation| [rad] the kernel polynomials cover (< pi/4)
 
 # pi/2 split for Cody-Waite (fdlibm e_rem_pio2.c): PIO2_1 has 33 bits, so n PIO2_1 is exact
-# for |n| < 2^20.
+# for |n| < 2^20, i.e. |x| < 2^20 pi/2 = 1.647e6.
 INV_PIO2 = 6.36619772367581382433e-01
 PIO2_1 = 1.57079632673412561417e+00
 PIO2_1T = 6.07710050650619224932e-11
@@ -432,23 +434,19 @@ def _law_kanayama(mi, mo, gb, fz, cp, rs):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
-def _plant(mi, mo, gb, cp, k, t, ds):
-    """SPEC §7 steps 3-6 for every lane: NPID, computed torque, limits, metrics, RK4.
+def _control(mi, mo, gb, cp, k, t):
+    """SPEC §7 steps 3-5 for every lane: NPID, computed torque, limits, metrics.
 
-    Reads the state from ``mi`` and this step's rows from ``mo``; writes the new state to ``mo``.
-    Returns (#lanes outside the rotation polynomials' range, #lanes that diverged).
+    Reads the state from ``mi`` and this step's rows from ``mo``; leaves the held wheel-torque
+    sum and difference terms of the plant in rows W_TA, W_TB for ``_rk4``.
     """
     B = BLOCK
-    du0, dw0, du1, dw1, du2, dw2 = ds
-    dt, h2, dt6 = cp[0], cp[1], cp[2]
+    dt = cp[0]
     nf, inv_fd, inv_2d2 = cp[10], cp[11], cp[9]
     md_n, r_n, m_n, rl_n, i_n, tmax = cp[12], cp[13], cp[14], cp[15], cp[16], cp[17]
     aw, inv_rn, inv_mn, l_n, inv_in = cp[18], cp[19], cp[20], cp[21], cp[22]
-    d_p, md_p, inv_m, inv_i = cp[23], cp[24], cp[25], cp[26]
-    inv_rp, l_p, mx = cp[27], cp[28], cp[29]
+    inv_rp, l_p = cp[27], cp[28]
     first = k == 0
-    nfix = 0  # integer counts: a float sum would not vectorise without reassociation
-    ndead = 0
     for i in range(B):
         v = mi[W_V * B + i]
         w = mi[W_W * B + i]
@@ -530,71 +528,129 @@ def _plant(mi, mo, gb, cp, k, t, ds):
         mo[W_ISE * B + i] = mi[W_ISE * B + i] + (x_e * x_e + y_e * y_e + e_th * e_th + ev * ev
                                                  + ew * ew) * dt
         mo[W_EFF * B + i] = mi[W_EFF * B + i] + (tr * tr + tl * tl) * dt
-        # 6. RK4 over [t_k, t_k + dt], torques held. The stage headings theta + h k_theta are
-        # reached by rotating (cos theta, sin theta) by the small angle h k_theta.
-        x = mi[W_X * B + i]
-        y = mi[W_Y * B + i]
-        th = mi[W_TH * B + i]
-        c = mo[W_C * B + i]
-        s = mo[W_S * B + i]
-        ta = (tr + tl) * inv_rp
-        tb = l_p * (tr - tl) * inv_rp
-        k1x = v * c - d_p * w * s
-        k1y = v * s + d_p * w * c
-        k1v = ((ta - du0) + md_p * w * w) * inv_m
-        k1w = ((tb - dw0) - md_p * w * v) * inv_i
-        v2 = v + h2 * k1v
-        w2 = w + h2 * k1w
-        d2 = h2 * w
+        mo[W_TA * B + i] = (tr + tl) * inv_rp
+        mo[W_TB * B + i] = l_p * (tr - tl) * inv_rp
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
+def _rk4_math(rotate, x, y, th, v, w, c, s, ta, tb, du0, dw0, du1, dw1, du2, dw2,
+              dt, h2, dt6, d_p, md_p, inv_m, inv_i):
+    """One classic RK4 step of the plant (model._rhs without the motor), torques held.
+
+    ``ta``, ``tb`` are (tau_r + tau_l)/r and L (tau_r - tau_l)/r; (c, s) = (cos, sin) theta.
+    The stage headings theta + h k_theta: with ``rotate`` (a literal), (c, s) rotated by the
+    small angle h k_theta through the kernel polynomials, valid while every |h k_theta| <= D_LIM;
+    without, ``_sincos`` of the stage heading itself, valid to TH_LIM.
+
+    Returns x, y, theta, v, omega after the step, and whether the step left that range.
+    """
+    k1x = v * c - d_p * w * s
+    k1y = v * s + d_p * w * c
+    k1v = ((ta - du0) + md_p * w * w) * inv_m
+    k1w = ((tb - dw0) - md_p * w * v) * inv_i
+    v2 = v + h2 * k1v
+    w2 = w + h2 * k1w
+    d2 = h2 * w
+    if rotate:
         cd = _kcos(d2)
         sd = _ksin(d2)
         c2 = c * cd - s * sd
         s2 = s * cd + c * sd
-        k2x = v2 * c2 - d_p * w2 * s2
-        k2y = v2 * s2 + d_p * w2 * c2
-        k2v = ((ta - du1) + md_p * w2 * w2) * inv_m
-        k2w = ((tb - dw1) - md_p * w2 * v2) * inv_i
-        v3 = v + h2 * k2v
-        w3 = w + h2 * k2w
-        d3 = h2 * w2
+    else:
+        c2, s2 = _sincos(th + d2)
+    k2x = v2 * c2 - d_p * w2 * s2
+    k2y = v2 * s2 + d_p * w2 * c2
+    k2v = ((ta - du1) + md_p * w2 * w2) * inv_m
+    k2w = ((tb - dw1) - md_p * w2 * v2) * inv_i
+    v3 = v + h2 * k2v
+    w3 = w + h2 * k2w
+    d3 = h2 * w2
+    if rotate:
         cd = _kcos(d3)
         sd = _ksin(d3)
         c3 = c * cd - s * sd
         s3 = s * cd + c * sd
-        k3x = v3 * c3 - d_p * w3 * s3
-        k3y = v3 * s3 + d_p * w3 * c3
-        k3v = ((ta - du1) + md_p * w3 * w3) * inv_m
-        k3w = ((tb - dw1) - md_p * w3 * v3) * inv_i
-        v4 = v + dt * k3v
-        w4 = w + dt * k3w
-        d4 = dt * w3
+    else:
+        c3, s3 = _sincos(th + d3)
+    k3x = v3 * c3 - d_p * w3 * s3
+    k3y = v3 * s3 + d_p * w3 * c3
+    k3v = ((ta - du1) + md_p * w3 * w3) * inv_m
+    k3w = ((tb - dw1) - md_p * w3 * v3) * inv_i
+    v4 = v + dt * k3v
+    w4 = w + dt * k3w
+    d4 = dt * w3
+    if rotate:
         cd = _kcos(d4)
         sd = _ksin(d4)
         c4 = c * cd - s * sd
         s4 = s * cd + c * sd
-        k4x = v4 * c4 - d_p * w4 * s4
-        k4y = v4 * s4 + d_p * w4 * c4
-        k4v = ((ta - du2) + md_p * w4 * w4) * inv_m
-        k4w = ((tb - dw2) - md_p * w4 * v4) * inv_i
-        xn = x + dt6 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
-        yn = y + dt6 * (k1y + 2.0 * k2y + 2.0 * k3y + k4y)
-        thn = th + dt6 * (w + 2.0 * w2 + 2.0 * w3 + w4)
-        vn = v + dt6 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
-        wn = w + dt6 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
+        out = (abs(d2) > D_LIM) | (abs(d3) > D_LIM) | (abs(d4) > D_LIM)
+    else:
+        c4, s4 = _sincos(th + d4)
+        out = (abs(th + d2) > TH_LIM) | (abs(th + d3) > TH_LIM) | (abs(th + d4) > TH_LIM)
+    k4x = v4 * c4 - d_p * w4 * s4
+    k4y = v4 * s4 + d_p * w4 * c4
+    k4v = ((ta - du2) + md_p * w4 * w4) * inv_m
+    k4w = ((tb - dw2) - md_p * w4 * v4) * inv_i
+    return (x + dt6 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x),
+            y + dt6 * (k1y + 2.0 * k2y + 2.0 * k3y + k4y),
+            th + dt6 * (w + 2.0 * w2 + 2.0 * w3 + w4),
+            v + dt6 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v),
+            w + dt6 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w), out)
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+def _rk4(mi, mo, cp, ds):
+    """SPEC §7 step 6 for every lane: RK4 over [t_k, t_k + dt], torques held, by rotation; the
+    new state goes to ``mo``. Returns (#lanes with a stage rotation beyond D_LIM, #lanes that
+    diverged); the caller redoes the former with ``_rk4_lane``."""
+    B = BLOCK
+    du0, dw0, du1, dw1, du2, dw2 = ds
+    dt, h2, dt6 = cp[0], cp[1], cp[2]
+    d_p, md_p, inv_m, inv_i, mx = cp[23], cp[24], cp[25], cp[26], cp[29]
+    nbig = 0  # integer counts: a float sum would not vectorise without reassociation
+    ndead = 0
+    for i in range(B):
+        xn, yn, thn, vn, wn, big = _rk4_math(
+            True, mi[W_X * B + i], mi[W_Y * B + i], mi[W_TH * B + i], mi[W_V * B + i],
+            mi[W_W * B + i], mo[W_C * B + i], mo[W_S * B + i], mo[W_TA * B + i],
+            mo[W_TB * B + i], du0, dw0, du1, dw1, du2, dw2, dt, h2, dt6, d_p, md_p, inv_m, inv_i)
         mo[W_X * B + i] = xn
         mo[W_Y * B + i] = yn
         mo[W_TH * B + i] = thn
         mo[W_V * B + i] = vn
         mo[W_W * B + i] = wn
-        fix = (abs(d2) > D_LIM) | (abs(d3) > D_LIM) | (abs(d4) > D_LIM)
         ok = (math.isfinite(xn) & math.isfinite(yn) & math.isfinite(thn) & math.isfinite(vn)
               & math.isfinite(wn) & (abs(xn) <= mx) & (abs(yn) <= mx) & (abs(vn) <= mx)
               & (abs(wn) <= mx))
-        mo[W_FIXP * B + i] = 1.0 if fix else 0.0
+        mo[W_FIXP * B + i] = 1.0 if big else 0.0
         mo[W_DEAD * B + i] = 0.0 if ok else 1.0
-        nfix += 1 if fix else 0
+        nbig += 1 if big else 0
         ndead += 0 if ok else 1
-    return nfix, ndead
+    return nbig, ndead
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+def _rk4_lane(mi, mo, cp, ds, i):
+    """Redo lane ``i``'s RK4 step with ``_sincos`` of each stage heading (a stage rotation was
+    beyond D_LIM); W_FIXP becomes 1 only if a stage heading is beyond TH_LIM."""
+    B = BLOCK
+    du0, dw0, du1, dw1, du2, dw2 = ds
+    mx = cp[29]
+    xn, yn, thn, vn, wn, big = _rk4_math(
+        False, mi[W_X * B + i], mi[W_Y * B + i], mi[W_TH * B + i], mi[W_V * B + i],
+        mi[W_W * B + i], mo[W_C * B + i], mo[W_S * B + i], mo[W_TA * B + i], mo[W_TB * B + i],
+        du0, dw0, du1, dw1, du2, dw2, cp[0], cp[1], cp[2], cp[23], cp[24], cp[25], cp[26])
+    mo[W_X * B + i] = xn
+    mo[W_Y * B + i] = yn
+    mo[W_TH * B + i] = thn
+    mo[W_V * B + i] = vn
+    mo[W_W * B + i] = wn
+    ok = (math.isfinite(xn) and math.isfinite(yn) and math.isfinite(thn)
+          and math.isfinite(vn) and math.isfinite(wn) and abs(xn) <= mx and abs(yn) <= mx
+          and abs(vn) <= mx and abs(wn) <= mx)
+    mo[W_FIXP * B + i] = 1.0 if big else 0.0
+    mo[W_DEAD * B + i] = 0.0 if ok else 1.0
 
 
 N_CP = 30
@@ -732,7 +788,16 @@ def _run_block(ctrl, gb, nvalid, fz, cp, q0, n, ref, dist, penalty, out, redo):
             nbig = _law_smc(ma, mb, gb, fz, cp, rs)
         else:
             nbig = _law_kanayama(ma, mb, gb, fz, cp, rs)
-        nfix, ndead = _plant(ma, mb, gb, cp, k, t, ds)
+        _control(ma, mb, gb, cp, k, t)
+        nrot, ndead = _rk4(ma, mb, cp, ds)
+        nfix = 0
+        if nrot > 0 and not final:
+            ndead = 0
+            for i in range(B):
+                if mb[W_FIXP * B + i] > 0.0:
+                    _rk4_lane(ma, mb, cp, ds, i)
+                nfix += 1 if mb[W_FIXP * B + i] > 0.0 else 0
+                ndead += 1 if mb[W_DEAD * B + i] > 0.0 else 0
         if final:
             # sample n is logged, not integrated: keep the integrals of the samples before it
             for i in range(B):
@@ -836,7 +901,8 @@ def n_work_items(n_ind: int, n_scen: int) -> int:
 
 
 def run_batch(code: int, gains: np.ndarray, copt: np.ndarray, membership: np.ndarray,
-              nom: np.ndarray, packed, out: np.ndarray, n_threads: int = 1) -> int:
+              nom: np.ndarray, packed, out: np.ndarray, n_threads: int = 1,
+              executor=None) -> int:
     """Fill ``out`` (n_ind, n_scen, N_METRICS) with the fast kernel; return the number of runs
     that fell back to the reference kernel.
 
@@ -847,6 +913,9 @@ def run_batch(code: int, gains: np.ndarray, copt: np.ndarray, membership: np.nda
     packed : simulation.PackedScenarios (must satisfy :func:`supports`)
     n_threads : int — split the (scenario, block) work items over this many threads (the
         kernel releases the GIL); 1 runs in the calling thread
+    executor : concurrent.futures.Executor, optional — a thread pool to use (keep one open
+        across generations: starting a pool costs about a millisecond); by default a pool is
+        made for this call
     """
     args = (code, np.ascontiguousarray(gains, dtype=float), copt, membership, nom, packed.plants,
             packed.q0s, packed.dts, packed.ns, packed.refs, packed.dists, out)
@@ -854,10 +923,12 @@ def run_batch(code: int, gains: np.ndarray, copt: np.ndarray, membership: np.nda
     n_threads = max(1, min(int(n_threads), n_items))
     if n_threads == 1:
         return int(_fast_batch(*args, 0, n_items))
-    from concurrent.futures import ThreadPoolExecutor
-
     edges = np.linspace(0, n_items, n_threads + 1).round().astype(int)
-    with ThreadPoolExecutor(n_threads) as pool:
-        futures = [pool.submit(_fast_batch, *args, int(lo), int(hi))
-                   for lo, hi in zip(edges[:-1], edges[1:], strict=True)]
-        return sum(int(f.result()) for f in futures)
+    if executor is None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(n_threads) as pool:
+            return run_batch(code, gains, copt, membership, nom, packed, out, n_threads, pool)
+    futures = [executor.submit(_fast_batch, *args, int(lo), int(hi))
+               for lo, hi in zip(edges[:-1], edges[1:], strict=True)]
+    return sum(int(f.result()) for f in futures)
