@@ -374,13 +374,30 @@ _RSS = """
 import json, resource, numpy as np
 from twmr_core.simulation import THESIS_SCENARIOS, evaluate_batch, pack_scenarios
 from twmr_core.params import DEFAULT_GAINS
+
+
+def hwm_kb():
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1])
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+
+
 packed = pack_scenarios(THESIS_SCENARIOS)
-evaluate_batch("afsmc", np.array([DEFAULT_GAINS["afsmc"]]), packed)
-before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 genes = np.tile(np.array(DEFAULT_GAINS["afsmc"]), ({n}, 1))
+evaluate_batch("afsmc", genes[:1], packed)  # load (or compile) the kernels
+try:  # reset the peak to the current RSS (Linux >= 4.0), so that a compile peak hides nothing
+    with open("/proc/self/clear_refs", "w") as fh:
+        fh.write("5")
+    reset = True
+except OSError:
+    reset = False
+before = hwm_kb()
 m = evaluate_batch("afsmc", genes, packed)
-after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-print(json.dumps({{"before_kb": before, "after_kb": after, "shape": list(m.shape)}}))
+after = hwm_kb()
+print(json.dumps({{"before_kb": before, "after_kb": after, "reset": reset,
+                  "shape": list(m.shape)}}))
 """
 
 
@@ -402,15 +419,20 @@ def _compile_section(tab):
 
 def _memory_section(tab, quick):
     sizes = (30, 300) if quick else (30, 3000)
-    peak = {}
+    peak, before, reset = {}, {}, True
     for n in sizes:
         res, _ = _subprocess(_RSS.format(n=n), {})
-        peak[n] = res["after_kb"] / 1024.0
+        peak[n], before[n] = res["after_kb"] / 1024.0, res["before_kb"] / 1024.0
+        reset = reset and res["reset"]
     small, big = sizes
+    how = ("peak reset after warm-up" if reset
+           else "lifetime peak: a compile peak may hide growth")
+    for n in sizes:
+        tab.add("memory", f"peak RSS during a batch of {n} x 4 scenarios", peak[n], "MB",
+                baseline=None if n == small else peak[small],
+                ratio=None if n == small else peak[n] / peak[small],
+                note=f"subprocess, {how}; RSS before the batch {before[n]:.0f} MB")
     diff = peak[big] - peak[small]
-    tab.add("memory", f"peak RSS, {small} individuals x 4 scenarios", peak[small], "MB")
-    tab.add("memory", f"peak RSS, {big} individuals x 4 scenarios", peak[big], "MB",
-            baseline=peak[small], ratio=peak[big] / peak[small])
     tab.add("memory", f"  difference {big} - {small}", diff, "MB", target=TARGET_RSS_MB,
             met=diff <= TARGET_RSS_MB, note="no time series are kept (online settling time)")
 

@@ -171,6 +171,21 @@ def test_out_of_range_lanes_fall_back_to_the_reference_kernel():
     np.testing.assert_array_equal(out, evaluate_batch("smc", gains, scen, kernel="plain"))
 
 
+def test_fast_spins_take_the_exact_stage_headings():
+    """Two converging runs whose |omega| passes 785 rad/s: some RK4 steps rotate by more than
+    D_LIM and are redone with _sincos of the stage headings."""
+    from twmr_core.simulation import simulate
+
+    gains = random_gains("afsmc", 40, 1)[[2, 33]]
+    scen = [THESIS_SCENARIOS[3]]
+    for g in gains:
+        omega = simulate("afsmc", g, scen[0]).column("omega")
+        assert np.abs(omega).max() * 1e-3 > fast.D_LIM  # the redo path is exercised
+    plain = evaluate_batch("afsmc", gains, scen, kernel="plain")
+    assert conditioned("afsmc", gains, scen, plain).all()
+    assert_agree(evaluate_batch("afsmc", gains, scen, kernel="fast"), plain)
+
+
 def test_auto_falls_back_where_fast_does_not_apply():
     g = [DEFAULT_GAINS["afsmc"]]
     motor = [Scenario("eight", (1.0, 2.0, math.pi / 2), T=0.5, plant=RobotParams(motor=True))]
@@ -229,3 +244,31 @@ def test_the_step_loops_are_vectorised():
         asm = "".join(fresh.inspect_asm().values())
         packed = len(re.findall(r"\bv(?:mul|add|sub|fmadd\d+)pd\s+%[yz]mm", asm))
         assert packed > 50, f"{disp.__name__}: {packed} packed double instructions"
+
+
+@pytest.mark.slow
+def test_bench_command_writes_its_table(tmp_path, capsys):
+    """`twmr bench --quick` runs every section and writes one row per figure with provenance
+    (a smoke test of the command; the figures themselves are not checked)."""
+    import pandas as pd
+
+    from pipeline.cli import main
+    from pipeline.storage import read_meta
+
+    assert main(["bench", "--quick", "--repeats", "1", "--out", str(tmp_path)]) == 0
+    df = pd.read_parquet(tmp_path / "bench.parquet")
+    assert set(df["section"]) == {"kernel", "population", "ga", "scaling", "compile", "memory"}
+    assert {"value", "unit", "baseline", "ratio", "target", "met"} <= set(df.columns)
+    assert np.isfinite(df["value"]).all()
+    meta = read_meta(tmp_path / "bench.parquet")
+    assert meta["command"] == "twmr bench" and meta["quick"] is True
+    assert "fastest 2-core split" in capsys.readouterr().out
+
+
+def test_bench_rejects_bad_repeats(tmp_path):
+    from pipeline.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["bench", "--repeats", "0", "--out", str(tmp_path)])
+    assert exc.value.code == 2
+    assert not (tmp_path / "bench.parquet").exists()
