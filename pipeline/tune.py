@@ -253,9 +253,10 @@ def tune_experiment(exp: Experiment, out: str | Path = "results", *, n_jobs: int
 
 
 def _fmt_fitness(f: float, penalty: float) -> str:
-    k = int(f // penalty) if np.isfinite(f) and f >= penalty else 0
-    if k:
-        return f"diverged on {k} scenario{'s' if k != 1 else ''}"
+    """A fitness for the summary; one at or above the divergence penalty is marked as such (its
+    multiple of the penalty is only a hint of how many scenarios diverged, so it is not claimed)."""
+    if not np.isfinite(f) or f >= penalty:
+        return f"{f:.3g} (>= penalty: diverged)"
     return f"{f:.4f}" if abs(f) < 1e6 else f"{f:.4g}"
 
 
