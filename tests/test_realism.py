@@ -282,9 +282,10 @@ def test_model_mismatch_changes_the_plant_only():
     heavy = simulate("afsmc", None, _on(sc, RobotParams(m=156.0, I=19.6, d=0.05)))
     assert not np.array_equal(heavy.log[1:, 1:6], ref.log[1:, 1:6])
     assert heavy.params["plant"]["m"] == 156.0 and heavy.params["nominal"]["m"] == 120.0
-    # the batch evaluator sees the same plant
+    # the batch evaluator sees the same plant (the reference kernel: this run is chaotic enough
+    # that the fast kernel's rounding moves its ITAE by ~3e-7; see test_fast)
     met = evaluate_batch("afsmc", [DEFAULT_GAINS["afsmc"]],
-                         [_on(sc, RobotParams(m=156.0, I=19.6, d=0.05))])
+                         [_on(sc, RobotParams(m=156.0, I=19.6, d=0.05))], kernel="plain")
     assert met[0, 0, 7] == pytest.approx(heavy.metrics["itae"], rel=1e-12)
 
 

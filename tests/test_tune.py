@@ -123,10 +123,12 @@ def test_tables_are_consistent(tiny_run):
         x = e[list(names)].to_numpy(float)
         assert (x >= lo).all() and (x <= hi).all()
         assert gens[gens["run_id"] == rid]["nevals"].sum() == r["n_evaluations"]
-        # the metrics table (logged simulate runs) reproduces the GA's fitness (batch kernel)
+        # the metrics table (logged simulate runs) reproduces the GA's fitness (batch kernel).
+        # The GA's batch kernel is twmr_core.fast: it agrees with the logged reference run to
+        # rounding, which a chaotic closed loop amplifies (smc-s1 here: ~2e-7; see test_fast)
         m = met[met["run_id"] == rid]
         if not m["diverged"].any():
-            assert m["itae"].sum() == pytest.approx(r["best_fitness"], rel=1e-12)
+            assert m["itae"].sum() == pytest.approx(r["best_fitness"], rel=1e-6)
             for sc, k in n_rows.items():
                 assert (traj[(traj["run_id"] == rid) & (traj["scenario"] == sc)].shape[0]
                         == k)
