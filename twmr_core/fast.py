@@ -620,9 +620,10 @@ def _rk4(mi, mo, cp, ds):
         mo[W_TH * B + i] = thn
         mo[W_V * B + i] = vn
         mo[W_W * B + i] = wn
+        # a blown-up command is a diverged run even when a torque limit keeps the plant finite
         ok = (math.isfinite(xn) & math.isfinite(yn) & math.isfinite(thn) & math.isfinite(vn)
               & math.isfinite(wn) & (abs(xn) <= mx) & (abs(yn) <= mx) & (abs(vn) <= mx)
-              & (abs(wn) <= mx))
+              & (abs(wn) <= mx) & (abs(mo[W_VC * B + i]) <= mx) & (abs(mo[W_WC * B + i]) <= mx))
         mo[W_FIXP * B + i] = 1.0 if big else 0.0
         mo[W_DEAD * B + i] = 0.0 if ok else 1.0
         nbig += 1 if big else 0
@@ -648,7 +649,8 @@ def _rk4_lane(mi, mo, cp, ds, i):
     mo[W_W * B + i] = wn
     ok = (math.isfinite(xn) and math.isfinite(yn) and math.isfinite(thn)
           and math.isfinite(vn) and math.isfinite(wn) and abs(xn) <= mx and abs(yn) <= mx
-          and abs(vn) <= mx and abs(wn) <= mx)
+          and abs(vn) <= mx and abs(wn) <= mx and abs(mo[W_VC * B + i]) <= mx
+          and abs(mo[W_WC * B + i]) <= mx)
     mo[W_FIXP * B + i] = 1.0 if big else 0.0
     mo[W_DEAD * B + i] = 0.0 if ok else 1.0
 

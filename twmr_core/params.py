@@ -155,7 +155,8 @@ class ControllerOptions:
     anti_windup : str — 'none', 'clamp' (conditional integration) or 'backcalc'
     aw_tt : float — back-calculation tracking time constant [s]
     penalty : float — ITAE given to a diverged run
-    max_state : float — a run whose |x|, |y|, |v| or |omega| exceeds this is diverged
+    max_state : float — a run whose |x|, |y|, |v|, |omega|, |v_c| or |omega_c| exceeds this (in
+        SI units) is diverged
     membership : ndarray, shape (2, 7, 3) — Table 4.1 triangles (a, b, c) for sigma*_1, sigma*_2
     """
 

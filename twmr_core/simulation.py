@@ -336,8 +336,11 @@ def _run(ctrl, g, copt, mf, nom, pl, q0, dt, n, ref, dist, noise, log, scratch, 
         for i in range(N_STATE):
             if not math.isfinite(s[i]):
                 ok = False
-        if (abs(s[0]) > max_state or abs(s[1]) > max_state or abs(s[3]) > max_state
-                or abs(s[4]) > max_state):
+        # a blown-up command (|v_c| or |omega_c| beyond max_state, or NaN) is a diverged run even
+        # when a torque limit keeps the plant finite
+        if not (abs(s[0]) <= max_state and abs(s[1]) <= max_state and abs(s[3]) <= max_state
+                and abs(s[4]) <= max_state and abs(v_c) <= max_state
+                and abs(w_c) <= max_state):
             ok = False
         if not ok:
             diverged = True
