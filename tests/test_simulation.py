@@ -185,3 +185,16 @@ def test_gain_validation():
         simulate("pid")
     with pytest.raises(ValueError, match="m must be > 0"):
         RobotParams(m=-1.0)
+
+
+def test_blown_up_command_behind_a_torque_limit_is_diverged():
+    """With saturation the plant stays finite while SMC's exp reaching law explodes: still a
+    diverged run, with the penalty, in both kernels."""
+    sc = Scenario("eight", (0.0, 0.0, 0.0), plant=RobotParams(saturation=True))
+    res = simulate("smc", None, sc)
+    assert res.metrics["diverged"] == 1.0 and res.metrics["itae"] == 1e12
+    assert np.all(np.abs(res.column("tau_r")) <= 20.45)
+    for kernel in ("plain", "fast"):
+        out = evaluate_batch("smc", [THESIS_GAINS["smc"]], [sc], kernel=kernel)[0, 0]
+        assert out[METRIC_NAMES.index("diverged")] == 1.0
+        assert out[METRIC_NAMES.index("n_samples")] == res.metrics["n_samples"]
