@@ -131,42 +131,13 @@ def _population(controller: str, n: int, seed: int = 0) -> np.ndarray:
     return b[:, 0] + (b[:, 1] - b[:, 0]) * rng.random((n, b.shape[0]))
 
 
-class _FastThreads:
-    """Evaluator (genes -> metrics) that splits the fast kernel's (scenario, block) work items
-    over a thread pool kept open across calls; the alternative to splitting rows. A context
-    manager (closes the pool)."""
+def _FastThreads(controller, packed, nominal, options, n_threads):
+    """The tune's default evaluator: ``n_threads`` threads over the fast kernel's (scenario,
+    block) work items, pool kept open across calls (a context manager)."""
+    from pipeline.parallel import BatchEvaluator
 
-    def __init__(self, controller, packed, nominal, options, n_threads):
-        from concurrent.futures import ThreadPoolExecutor
-
-        from twmr_core.params import controller_code
-
-        self.code, self.controller, self.packed = controller_code(controller), controller, packed
-        self.nominal, self.options, self.n_threads = nominal, options, n_threads
-        self.pool = ThreadPoolExecutor(n_threads) if n_threads > 1 else None
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-
-    def close(self):
-        if self.pool is not None:
-            self.pool.shutdown()
-            self.pool = None
-
-    def __call__(self, genes):
-        from twmr_core import fast
-        from twmr_core.metrics import N_METRICS
-        from twmr_core.params import gains_to_kernel
-
-        g = gains_to_kernel(self.controller, np.atleast_2d(np.asarray(genes, dtype=float)))
-        out = np.zeros((g.shape[0], self.packed.n_scenarios, N_METRICS))
-        fast.run_batch(self.code, g, self.options.to_array(), self.options.membership,
-                       self.nominal.to_array(), self.packed, out, n_threads=self.n_threads,
-                       executor=self.pool)
-        return out
+    return BatchEvaluator(controller, packed, nominal, options, n_jobs=n_threads,
+                          backend="threading")
 
 
 class _Timed:
@@ -265,9 +236,9 @@ def _population_section(tab, packed, nominal, options, repeats):
     results = {"fast, 1 thread": t1}
     with _FastThreads("afsmc", packed, nominal, options, 2) as fast2:
         fast2(genes)
-        results["fast, 2 threads, work items split"] = _best(lambda: fast2(genes), repeats)
-    for backend, label in (("threading", "fast, 2 threads, rows split (BatchEvaluator)"),
-                           ("loky", "fast, 2 processes, rows split (BatchEvaluator)")):
+        results["fast, 2 threads, work items split (tune default)"] = _best(
+            lambda: fast2(genes), repeats)
+    for backend, label in (("loky", "fast, 2 processes, rows split (BatchEvaluator)"),):
         with BatchEvaluator("afsmc", packed, nominal, options, n_jobs=2,
                             backend=backend) as ev:
             ev(genes)  # start the workers and load their JIT cache

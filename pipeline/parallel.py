@@ -1,13 +1,18 @@
 """Parallel evaluation of a generation: one batch, split across workers with joblib.
 
-The GA hands a whole generation (a gene matrix) to :class:`BatchEvaluator`, which splits its
-rows into ``n_jobs`` contiguous chunks and evaluates each with :func:`evaluate_chunk` (a
-top-level, picklable function around ``twmr_core.evaluate_batch``) on a joblib backend:
+The GA hands a whole generation (a gene matrix) to :class:`BatchEvaluator`, which evaluates it
+on one of three backends:
 
-- ``loky`` (default): worker processes, reused across generations;
-- ``threading``: threads in this process (the Numba kernel releases the GIL);
-- ``dask``: joblib's Dask backend on a running ``dask.distributed`` scheduler (``scheduler``
-  is its address, e.g. ``tcp://10.0.0.5:8786``).
+- ``threading`` (default): ``n_jobs`` threads in this process, kept open for the whole GA run.
+  The Numba kernels release the GIL, so the batch is split without pickling: the fast kernel's
+  (scenario, block of 32 individuals) work items, or the plain kernel's rows. This is the
+  fastest on one machine (``make bench``: a 30-individual generation in about half the time of
+  two loky processes, which must split rows and pay for pickling);
+- ``loky``: worker processes (joblib), reused across generations; the rows are split into
+  ``n_jobs`` contiguous chunks, each evaluated by :func:`evaluate_chunk` (a top-level, picklable
+  function around ``twmr_core.evaluate_batch``);
+- ``dask``: the same chunks through joblib's Dask backend on a running ``dask.distributed``
+  scheduler (``scheduler`` is its address, e.g. ``tcp://10.0.0.5:8786``), to scale out.
 
 Each row's result depends only on that row, so every backend and every ``n_jobs`` gives the
 same numbers, bit for bit. ``n_jobs = 1`` evaluates in this process without joblib.
@@ -20,7 +25,7 @@ import numpy as np
 from twmr_core import ControllerOptions, RobotParams, evaluate_batch
 from twmr_core.simulation import PackedScenarios
 
-BACKENDS = ("loky", "threading", "dask")
+BACKENDS = ("threading", "loky", "dask")
 
 
 def evaluate_chunk(controller: str, genes: np.ndarray, packed: PackedScenarios,
@@ -62,12 +67,12 @@ class BatchEvaluator:
     nominal : RobotParams
     options : ControllerOptions
     n_jobs : int — number of chunks and workers (>= 1)
-    backend : {'loky', 'threading', 'dask'}
+    backend : {'threading', 'loky', 'dask'}
     scheduler : str, optional — Dask scheduler address (required for backend 'dask')
     """
 
     def __init__(self, controller: str, packed: PackedScenarios, nominal: RobotParams,
-                 options: ControllerOptions, n_jobs: int = 2, backend: str = "loky",
+                 options: ControllerOptions, n_jobs: int = 2, backend: str = "threading",
                  scheduler: str | None = None):
         if backend not in BACKENDS:
             raise ValueError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
@@ -81,6 +86,7 @@ class BatchEvaluator:
         self._parallel = None
         self._client = None
         self._config = None
+        self._pool = None
 
     def __enter__(self) -> BatchEvaluator:
         self.open()
@@ -90,7 +96,13 @@ class BatchEvaluator:
         self.close()
 
     def open(self):
-        if self._parallel is not None or (self.n_jobs == 1 and self.backend != "dask"):
+        if (self._parallel is not None or self._pool is not None
+                or (self.n_jobs == 1 and self.backend != "dask")):
+            return
+        if self.backend == "threading":
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._pool = ThreadPoolExecutor(self.n_jobs, thread_name_prefix="twmr-eval")
             return
         import joblib
 
@@ -113,6 +125,9 @@ class BatchEvaluator:
         self._parallel.__enter__()
 
     def close(self):
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
         if self._parallel is not None:
             self._parallel.__exit__(None, None, None)
             self._parallel = None
@@ -132,11 +147,14 @@ class BatchEvaluator:
         """
         genes = np.ascontiguousarray(np.atleast_2d(np.asarray(genes, dtype=float)))
         args = (self.packed, self.nominal, self.options)
-        if self._parallel is None:
+        if self._parallel is None and self._pool is None:
             if self.n_jobs > 1 or self.backend == "dask":
                 self.open()
             else:
                 return evaluate_chunk(self.controller, genes, *args)
+        if self._pool is not None:
+            return evaluate_batch(self.controller, genes, *args, n_threads=self.n_jobs,
+                                  executor=self._pool)
         from joblib import delayed
 
         chunks = split_rows(genes.shape[0], self.n_jobs)

@@ -79,8 +79,10 @@ def add_arguments(p):
                    help="override the experiment's controllers (afsmc, smc, kanayama)")
     p.add_argument("--n-jobs", type=int, default=2,
                    help="parallel workers per generation (default: 2)")
-    p.add_argument("--backend", default="loky", choices=BACKENDS,
-                   help="joblib backend (default: loky; dask needs --scheduler)")
+    p.add_argument("--backend", default="threading", choices=BACKENDS,
+                   help="how each generation is split over --n-jobs workers: threading "
+                        "(default, fastest on one machine: the kernels release the GIL), loky "
+                        "(processes) or dask (a dask.distributed cluster, needs --scheduler)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="dask.distributed scheduler address, e.g. tcp://host:8786")
     p.add_argument("--resume", action="store_true",
@@ -185,7 +187,7 @@ def reference_fitness(exp: Experiment, controller: str, evaluator) -> float:
 
 
 def tune_experiment(exp: Experiment, out: str | Path = "results", *, n_jobs: int = 2,
-                    backend: str = "loky", scheduler: str | None = None, resume: bool = False,
+                    backend: str = "threading", scheduler: str | None = None, resume: bool = False,
                     stop_after: int | None = None, progress: bool = True) -> TuneResult:
     """Run every (controller, seed) GA of ``exp`` and write the tables to ``out/<name>/``.
 

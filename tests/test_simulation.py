@@ -198,3 +198,14 @@ def test_blown_up_command_behind_a_torque_limit_is_diverged():
         out = evaluate_batch("smc", [THESIS_GAINS["smc"]], [sc], kernel=kernel)[0, 0]
         assert out[METRIC_NAMES.index("diverged")] == 1.0
         assert out[METRIC_NAMES.index("n_samples")] == res.metrics["n_samples"]
+
+
+@pytest.mark.parametrize("plant", [RobotParams(), RobotParams(motor=True)], ids=["fast", "motor"])
+def test_thread_split_gives_identical_results(plant):
+    """Both kernels split over threads (fast: work items, plain fallback: rows) bit for bit."""
+    rng = np.random.default_rng(3)
+    gains = np.column_stack([rng.uniform(0.5, 5, (40, 5)), rng.uniform(0, 50, (40, 6))])
+    scs = [Scenario(s.trajectory, s.q0, T=0.3, plant=plant) for s in THESIS_SCENARIOS]
+    one = evaluate_batch("afsmc", gains, scs)
+    two = evaluate_batch("afsmc", gains, scs, n_threads=2)
+    np.testing.assert_array_equal(one, two)

@@ -245,7 +245,7 @@ def test_missing_config_file(tmp_path, capsys):
 def test_cli_defaults_match_the_makefile():
     parser = cli.build_parser(available={"tune"})
     args = parser.parse_args(["tune", "--config", "experiments/thesis.toml"])
-    assert (args.n_jobs, args.backend, args.out, args.resume) == (2, "loky", "results", False)
+    assert (args.n_jobs, args.backend, args.out, args.resume) == (2, "threading", "results", False)
 
 
 def test_all_gene_columns_cover_every_controller():

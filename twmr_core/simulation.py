@@ -626,7 +626,8 @@ def pack_scenarios(scenarios: Sequence[Scenario], nominal: RobotParams | None = 
 
 def evaluate_batch(controller: str, gains, scenarios: Sequence[Scenario] | PackedScenarios,
                    nominal: RobotParams | None = None,
-                   options: ControllerOptions | None = None, kernel: str = "auto") -> np.ndarray:
+                   options: ControllerOptions | None = None, kernel: str = "auto",
+                   n_threads: int = 1, executor=None) -> np.ndarray:
     """Metrics of every individual on every scenario, with no time series stored.
 
     Parameters
@@ -640,6 +641,13 @@ def evaluate_batch(controller: str, gains, scenarios: Sequence[Scenario] | Packe
         SIMD kernel of :mod:`twmr_core.fast` (about 10x faster; it agrees with 'plain' to
         rounding, and covers everything but the DC motor model and measurement noise). 'auto'
         takes 'fast' where it applies and 'plain' otherwise.
+    n_threads : int
+        Split the work over this many threads (the kernels release the GIL): the fast kernel's
+        (scenario, block of 32 individuals) items, or the plain kernel's rows. The result does
+        not depend on it, bit for bit.
+    executor : concurrent.futures.Executor, optional
+        A thread pool to run on (keep one open across GA generations); by default one is made
+        for the call when ``n_threads > 1``.
 
     Returns
     -------
@@ -658,11 +666,26 @@ def evaluate_batch(controller: str, gains, scenarios: Sequence[Scenario] | Packe
 
         if fast.supports(packed.plants, packed.noises, options.membership):
             fast.run_batch(code, g, options.to_array(), options.membership, nominal.to_array(),
-                           packed, out)
+                           packed, out, n_threads=n_threads, executor=executor)
             return out
         if kernel == "fast":
             raise ValueError("kernel='fast' does not cover the DC motor model, measurement "
                              "noise or a degenerate membership triangle; use 'auto' or 'plain'")
-    _batch(code, g, options.to_array(), options.membership, nominal.to_array(), packed.plants,
-           packed.q0s, packed.dts, packed.ns, packed.refs, packed.dists, packed.noises, out)
+    args = (options.to_array(), options.membership, nominal.to_array(), packed.plants,
+            packed.q0s, packed.dts, packed.ns, packed.refs, packed.dists, packed.noises)
+    n_threads = max(1, min(int(n_threads), g.shape[0]))
+    if n_threads == 1:
+        _batch(code, g, *args, out)
+        return out
+    edges = np.linspace(0, g.shape[0], n_threads + 1).round().astype(int)
+    if executor is None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(n_threads) as pool:
+            return evaluate_batch(controller, gains, packed, nominal, options, "plain",
+                                  n_threads, pool)
+    futures = [executor.submit(_batch, code, g[a:b], *args, out[a:b])
+               for a, b in zip(edges[:-1], edges[1:], strict=True)]
+    for f in futures:
+        f.result()
     return out
