@@ -253,7 +253,8 @@ def _population_section(tab, packed, nominal, options, repeats):
 
 
 def _ga_section(tab, exp, evaluators, quick):
-    """One GA run per evaluator, and `make tune`."""
+    """GA runs per evaluator (the fastest of three, as everywhere in this bench: the machine is
+    shared), and `make tune`."""
     from pipeline.ga import ExperimentFitness, run_ga
 
     controller, seed = exp.controllers[0], exp.seeds[0]
@@ -263,10 +264,15 @@ def _ga_section(tab, exp, evaluators, quick):
             timed = _Timed(ev)
             fit = ExperimentFitness(exp, timed)
             fit(_population(controller, 4))  # warm the workers and the JIT
-            timed.seconds = 0.0
-            t0 = time.perf_counter()
-            res = run_ga(exp, controller, seed, fit)
-            wall = time.perf_counter() - t0
+            best = None
+            for _ in range(1 if quick else 3):
+                timed.seconds = 0.0
+                t0 = time.perf_counter()
+                res = run_ga(exp, controller, seed, fit)
+                wall = time.perf_counter() - t0
+                if best is None or wall < best[0]:
+                    best = (wall, timed.seconds)
+            wall, timed.seconds = best
         walls[label] = wall
         n = res.n_evaluations
         tab.add("ga", f"GA run {exp.ga.population}x{exp.ga.generations}, {label}", wall, "s",
@@ -287,7 +293,8 @@ def _ga_section(tab, exp, evaluators, quick):
             tune_experiment(exp, tmp, n_jobs=n_jobs, progress=False)
             wall = time.perf_counter() - t0
         runs = len(exp.controllers) * len(exp.seeds)
-        tab.add("ga", f"make tune ({runs} GA runs + tables), n_jobs={n_jobs} loky", wall, "s",
+        tab.add("ga", f"make tune ({runs} GA runs + tables), n_jobs={n_jobs} (default backend)",
+                wall, "s",
                 target=TARGET_TUNE_S, met=wall <= TARGET_TUNE_S,
                 note="pipeline.tune.tune_experiment with checkpoints, as `make tune`")
     return walls
