@@ -13,6 +13,7 @@ is well-conditioned.
 """
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -115,7 +116,10 @@ def test_saturation_and_anti_windup(anti_windup):
     # the limit is really active in the runs compared (with back-calculation, the thesis gains
     # chatter chaotically at the limit: 1 ulp moves the reference's ITAE by 3 %)
     assert (plain[..., IDX["saturated_samples"]][good] > 100).sum() >= 20
-    assert_agree(fast_out[good][:, None], plain[good][:, None])
+    # at the limit the clamp's on/off switching amplifies the per-step ulp differences of the
+    # polynomial sin/cos/exp a little more than a gain nudge does: the worst well-conditioned
+    # value (final e_pos of one clamp run) agrees to 1.2e-9
+    assert_agree(fast_out[good][:, None], plain[good][:, None], rtol=2e-9)
 
 
 def test_disturbance_plant_mismatch_and_other_horizons():
@@ -272,3 +276,30 @@ def test_bench_rejects_bad_repeats(tmp_path):
         main(["bench", "--repeats", "0", "--out", str(tmp_path)])
     assert exc.value.code == 2
     assert not (tmp_path / "bench.parquet").exists()
+
+
+def test_cold_and_cached_compiles_agree(tmp_path):
+    """A process that compiles the fast kernel and one that loads it from Numba's cache give
+    bit-identical results (FMA contraction once broke this: the first `make tune` on a fresh
+    machine differed from every later one)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, numpy as np\n"
+        "from twmr_core import THESIS_SCENARIOS, Scenario, evaluate_batch\n"
+        "rng = np.random.default_rng(0)\n"
+        "lo = np.array([0.01] * 3 + [0.0] * 8)\n"
+        "hi = np.array([10.0] * 5 + [100, 10, 10, 100, 10, 10])\n"
+        "g = rng.uniform(lo, hi, (64, 11))\n"
+        "scs = [Scenario(s.trajectory, s.q0, T=0.5) for s in THESIS_SCENARIOS]\n"
+        "np.save(sys.argv[1], evaluate_batch('afsmc', g, scs, kernel='fast'))\n"
+    )
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    outs = []
+    for i in range(2):
+        f = tmp_path / f"out{i}.npy"
+        subprocess.run([sys.executable, "-c", code, str(f)], env=env, check=True, timeout=300)
+        outs.append(np.load(f))
+    assert any((tmp_path / "cache").rglob("*.nbi")), "the first process wrote no cache"
+    np.testing.assert_array_equal(outs[0], outs[1])

@@ -20,8 +20,10 @@ How it is fast
 - Divisions by quantities that are constant over a run become multiplications by a reciprocal.
 - No allocation, Python object or exception in the step loop (``error_model="numpy"``); all
   kernels are ``nogil`` so that threads can split a population.
-- ``fastmath={"contract"}`` only: LLVM may fuse a multiply and an add into one FMA (one rounding
-  instead of two). No reassociation, and NaN and inf keep their IEEE meaning.
+- No fast-math flags at all. FMA contraction (``fastmath={"contract"}``) was about 15 % faster,
+  but LLVM contracted differently in a process that compiled the kernel than in one that loaded
+  it from Numba's cache, so the first run on a fresh machine gave other GA results than every
+  later one. ``tests/test_fast.py::test_cold_and_cached_compiles_agree`` guards this.
 
 Each step is three SIMD loops over the block: the kinematic law (one loop per controller); NPID,
 computed torque, limits and metrics; RK4. A lane whose RK4 stage rotation |h k_omega| exceeds
@@ -94,7 +96,7 @@ from .references import R_COS, R_SIN, R_TH, R_V, R_W, R_X, R_Y
 from .simulation import N_LOG, _run
 
 TWO_PI = 2.0 * math.pi
-_FM = {"contract"}  # FMA contraction only: no reassociation, IEEE NaN and inf kept
+_FM = False  # no fast-math at all: FMA contraction compiled differently fresh and from the cache
 INV_TWO_PI = 1.0 / TWO_PI
 
 BLOCK = 32  # individuals per SIMD block (a multiple of the vector width)
