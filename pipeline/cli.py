@@ -61,7 +61,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args._run(args) or 0)
-    except (UserError, ValueError, FileNotFoundError) as exc:
+    except (UserError, ValueError, OSError) as exc:
+        # OSError: a missing file, a full disk, no permission, a directory where a file goes
         args._parser.exit(2, f"twmr {args.command}: error: {exc}\n")
     except KeyboardInterrupt:
         print(f"twmr {args.command}: interrupted", file=sys.stderr)

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+from pathlib import Path
 
 from twmr_core import GENE_NAMES, PUBLIC_COLUMNS, RobotParams, Scenario, simulate
 from twmr_core.params import CONTROLLERS, DEFAULT_GAINS, ControllerOptions
@@ -69,7 +71,23 @@ def metrics_json(metrics: dict) -> dict:
     return out
 
 
+def _check_out(out: str) -> None:
+    """Fail before simulating, not after, when --out cannot be written."""
+    path = Path(out)
+    if path.is_dir():
+        raise UserError(f"--out {out} is a directory; give a file name such as {out}/run.parquet")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise UserError(f"--out {out}: {parent} is a file, not a folder")
+            if not os.access(parent, os.W_OK):
+                raise UserError(f"--out {out}: no permission to write in {parent}")
+            break
+
+
 def run(args) -> int:
+    if args.out:
+        _check_out(args.out)
     for name in ("T", "dt", "robot_d", "robot_m", "robot_I"):
         val = getattr(args, name)
         if not math.isfinite(val):

@@ -82,7 +82,7 @@ def atomic_path(path: str | os.PathLike):
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
-    os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give results the usual mode
+    os.chmod(tmp, 0o644)  # mkstemp makes 0600; results are for everyone to read
     try:
         yield Path(tmp)
         with open(tmp, "rb") as fh:
@@ -92,12 +92,6 @@ def atomic_path(path: str | os.PathLike):
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 def write_table(df: pd.DataFrame, path: str | os.PathLike, meta: dict) -> Path:

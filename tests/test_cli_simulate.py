@@ -3,6 +3,7 @@
 import json
 import math
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -78,3 +79,31 @@ def test_json_has_no_nan(capsys):
     m = json.loads(stdout)
     assert rc == 0 and m["diverged"] is True and m["settling_time"] is None
     assert m["itae"] == 1e12
+
+
+@pytest.mark.parametrize("make_bad, needle", [
+    (lambda d: (d / "adir").mkdir() or d / "adir", "is a directory"),
+    (lambda d: (d / "afile").write_text("x") and d / "afile" / "run.parquet", "is a file"),
+])
+def test_unwritable_out_is_a_one_line_error_before_simulating(tmp_path, capsys, make_bad,
+                                                               needle):
+    out = make_bad(tmp_path)
+    rc, stdout, stderr = _run(BASE + ["--out", str(out)], capsys)
+    assert rc == 2 and needle in stderr and stdout == ""
+    assert len(stderr.strip().splitlines()) == 1
+
+
+def test_degenerate_membership_and_huge_horizon_are_rejected():
+    from twmr_core import ControllerOptions, Scenario
+    from twmr_core.params import TABLE_4_1
+
+    mf = TABLE_4_1.copy()
+    mf[0, 3] = [0.0, 0.0, 0.1]
+    with pytest.raises(ValueError, match=r"membership\[0\]\[3\].*a < b < c"):
+        ControllerOptions(membership=mf)
+    mf = TABLE_4_1.copy()
+    mf[1, 2, 0] = -np.inf
+    with pytest.raises(ValueError, match="only the first rule"):
+        ControllerOptions(membership=mf)
+    with pytest.raises(ValueError, match="steps is more than"):
+        Scenario(T=1e7)

@@ -148,8 +148,16 @@ def test_with_overrides_revalidates():
     ("[uncertainty]\nI = [0.0, 1.0]\n", r"uncertainty\.I\[0\] must be > 0"),
     ("[uncertainty]\nmu = [0.0, 1.0]\n", r"unknown key uncertainty\.mu"),
     ("name = \"../evil\"\n", r"name must be letters"),
+    ("[controller]\nmembership = " + str([[[-1e9, -0.3, -0.2]] + [[-0.1, 0.0, 0.1]] * 5
+                                          + [[0.2, 0.3, 1e9]]] * 2) + "\n", None),
+    ("[controller]\nmembership = " + str([[[-1e9, -0.3, -0.2]] + [[0.0, 0.0, 0.1]] * 5
+                                          + [[0.2, 0.3, 1e9]]] * 2) + "\n",
+     r"controller\.membership\[0\]\[1\] = \[0\.0, 0\.0, 0\.1\]: a triangle needs a < b < c"),
 ])
 def test_bad_config_names_the_key(tmp_path, text, match):
+    if match is None:  # a valid neighbour of the bad case that follows it
+        load_experiment(_write(tmp_path, text))
+        return
     with pytest.raises(ConfigError, match=match):
         load_experiment(_write(tmp_path, text))
 

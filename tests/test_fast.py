@@ -222,6 +222,15 @@ def test_elementary_functions_are_within_an_ulp_or_two():
     assert np.isfinite(fast._exp(709.7)) and fast._exp(-744.0) > 0.0
 
 
+def _has_avx2() -> bool:
+    try:
+        with open("/proc/cpuinfo") as fh:
+            return " avx2" in fh.read()
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not _has_avx2(), reason="the check reads x86 AVX2/AVX-512 registers")
 def test_the_step_loops_are_vectorised():
     """The loops over a block's lanes must compile to packed SIMD code (a helper that stops
     being inlined silently turns them scalar and 3x slower). Checked on the assembly of fresh,

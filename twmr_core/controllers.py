@@ -19,7 +19,7 @@ from numba import njit
 TWO_PI = 2.0 * math.pi
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def wrap_angle(a):
     """Wrap an angle [rad] into (-pi, pi]."""
     # exact for |a| < pi (no offset round trip), which is every call but the first turns
@@ -29,7 +29,7 @@ def wrap_angle(a):
     return r
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def tracking_errors(x_r, y_r, th_r, x, y, th):
     """World-frame and robot-frame errors (Appendix A7).
 
@@ -45,7 +45,7 @@ def tracking_errors(x_r, y_r, th_r, x, y, th):
     return e_x, e_y, e_th, c * e_x + s * e_y, -s * e_x + c * e_y
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def sliding_surface(lam1, lam2, lam3, x_e, y_e, th_e, v_r, w_r, den_eps):
     """Sliding variables and equivalent control (4.10)-(4.28).
 
@@ -68,7 +68,7 @@ def sliding_surface(lam1, lam2, lam3, x_e, y_e, th_e, v_r, w_r, den_eps):
     return ss1, ss2, v_eq, w_eq, guard
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def sign(x):
     """MATLAB's sign: -1, 0 or 1."""
     if x > 0.0:
@@ -78,7 +78,7 @@ def sign(x):
     return 0.0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def triangle(x, a, b, c):
     """Triangular membership (4.50) with feet a, c and peak b; an infinite foot makes a shoulder
     that is 1 beyond the peak (NB: 1 for x <= b; PB: 1 for x >= b)."""
@@ -95,7 +95,7 @@ def triangle(x, a, b, c):
     return (c - x) / (c - b)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def fuzzy_weights(x, mf, phi):
     """Normalised rule weights phi_j = mu_j / sum_k mu_k (4.30), written into ``phi``.
 
@@ -115,7 +115,7 @@ def fuzzy_weights(x, mf, phi):
             phi[j] /= total
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def kanayama(kx, ky, kth, x_e, y_e, th_e, v_r, w_r):
     """Kanayama et al. (1990).
 
@@ -125,13 +125,13 @@ def kanayama(kx, ky, kth, x_e, y_e, th_e, v_r, w_r):
             w_r + v_r * (ky * y_e + kth * math.sin(th_e)))
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def npid_gain(e, delta):
     """Nonlinear integral gain g(e) = exp(-e^2 / (2 delta^2)) of (4.54)."""
     return math.exp(-e * e / (2.0 * delta * delta))
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def computed_torque(u_v, u_w, v, w, m, inertia, d, r, half):
     """tau = E^-1 (H u + C w) on the nominal model (Appendix A3, (3.88)).
 
@@ -144,7 +144,7 @@ def computed_torque(u_v, u_w, v, w, m, inertia, d, r, half):
     return 0.5 * (tsum + tdiff), 0.5 * (tsum - tdiff)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def inverse_computed_torque(tau_r, tau_l, v, w, m, inertia, d, r, half):
     """The accelerations (u_v, u_w) that torques (tau_r, tau_l) give on the nominal model."""
     u_v = ((tau_r + tau_l) / r + m * d * w * w) / m

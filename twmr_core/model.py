@@ -44,7 +44,7 @@ STATE_NAMES = ("x", "y", "theta", "v", "omega", "i_r", "i_l")
 STATE_UNITS = ("m", "m", "rad", "m/s", "rad/s", "A", "A")
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _rhs(t, s, u, p, out):
     """Plant right-hand side ds/dt = f(t, s, u; p), written into ``out`` (shape (7,))."""
     m, inertia, d, r, half = p[P_M], p[P_I], p[P_D], p[P_R], p[P_L]
@@ -71,7 +71,7 @@ def _rhs(t, s, u, p, out):
     out[S_W] = (half * (tau_r - tau_l) / r - u[3] - m * d * w * v) / inertia
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _rk4_step(t, s, u, dt, p, dist, j, k1, k2, k3, k4, tmp):
     """One classic RK4 step of the plant over [t, t + dt], inputs held, in place on ``s``.
 
@@ -101,7 +101,7 @@ def _rk4_step(t, s, u, dt, p, dist, j, k1, k2, k3, k4, tmp):
         s[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _open_loop(s0, inputs, dt, p, dist, out):
     """Integrate the plant open loop. ``inputs`` shape (n, 2) held per step; ``out`` (n+1, 7)."""
     n = inputs.shape[0]

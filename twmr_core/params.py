@@ -184,6 +184,19 @@ class ControllerOptions:
         if mf.shape != (2, 7, 3):
             raise ValueError(f"ControllerOptions.membership must have shape (2, 7, 3), "
                              f"got {mf.shape}")
+        for i in range(2):
+            for j in range(7):
+                a, b, c = mf[i, j]
+                where = f"ControllerOptions.membership[{i}][{j}]"
+                if np.isnan(mf[i, j]).any() or np.isinf(b):
+                    raise ValueError(f"{where} = {mf[i, j].tolist()}: a, b, c must be numbers "
+                                     "with a finite peak b")
+                if (np.isinf(a) and (j != 0 or a > 0)) or (np.isinf(c) and (j != 6 or c < 0)):
+                    raise ValueError(f"{where} = {mf[i, j].tolist()}: only the first rule's a "
+                                     "may be -inf and only the last rule's c +inf (shoulders)")
+                if not a < b < c:
+                    raise ValueError(f"{where} = {mf[i, j].tolist()}: a triangle needs "
+                                     "a < b < c")
         object.__setattr__(self, "membership", mf)
 
     def to_array(self) -> np.ndarray:

@@ -102,9 +102,10 @@ COLUMN_UNITS = {
     "u_omega": "rad/s²", "tau_r_cmd": "N m", "tau_l_cmd": "N m", "i_r": "A", "i_l": "A",
 }
 _BETA0 = LOG_COLUMNS.index("beta1_1")
+MAX_STEPS = 20_000_000  # a logged run of this many samples takes about 7 GB
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _run(ctrl, g, copt, mf, nom, pl, q0, dt, n, ref, dist, noise, log, scratch, met):
     """Simulate one closed-loop run of SPEC §7 and write its metrics into ``met``.
 
@@ -381,7 +382,7 @@ def _run(ctrl, g, copt, mf, nom, pl, q0, dt, n, ref, dist, noise, log, scratch, 
     return n_done
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _batch(ctrl, gains, copt, mf, nom, plants, q0s, dts, ns, refs, dists, noises, out):
     """Evaluate every individual on every scenario; ``out`` shape (n_ind, n_scen, N_METRICS).
 
@@ -441,6 +442,9 @@ class Scenario:
                 raise ValueError(f"{key} must be a finite number > 0, got {val!r}")
         if self.dt > self.T:
             raise ValueError(f"dt = {self.dt} must not exceed T = {self.T}")
+        if self.n > MAX_STEPS:
+            raise ValueError(f"T / dt = {self.n:,} steps is more than the {MAX_STEPS:,} a run "
+                             "may have (a logged run keeps ~360 bytes per sample)")
         get_path(self.trajectory)  # validates the name
         n = self.n
         if self.disturbance is not None:
