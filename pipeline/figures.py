@@ -57,11 +57,15 @@ def xy_paths(scen_runs: Mapping[str, Mapping[str, pd.DataFrame]], path: Path) ->
         runs = scen_runs[name]
         col = colours(list(runs))
         first = next(iter(runs.values()))
-        ax.plot(first["x_ref"], first["y_ref"], **REF_STYLE)
         for lab, df in runs.items():
-            ax.plot(df["x"], df["y"], color=col[lab], lw=1.4, label=lab)
-            ax.plot(df["x"].iloc[0], df["y"].iloc[0], "o", color=col[lab], ms=5)
-        ax.plot(first["x_ref"].iloc[0], first["y_ref"].iloc[0], "ks", ms=4)
+            ax.plot(df["x"], df["y"], color=col[lab], lw=1.4, label=lab, zorder=2)
+        # the reference on top of the robot paths (a good run hides it otherwise)
+        ax.plot(first["x_ref"], first["y_ref"], **REF_STYLE, zorder=4)
+        for lab, df in runs.items():
+            ax.plot(df["x"].iloc[0], df["y"].iloc[0], "o", mfc=col[lab], mec="black", mew=1.0,
+                    ms=8, zorder=5)
+        ax.plot(first["x_ref"].iloc[0], first["y_ref"].iloc[0], "s", mfc="white", mec="black",
+                mew=1.5, ms=7, zorder=6)
         ax.set_title(name, fontsize=10)
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
@@ -69,7 +73,7 @@ def xy_paths(scen_runs: Mapping[str, Mapping[str, pd.DataFrame]], path: Path) ->
         ax.grid(alpha=0.3)
     for ax in axes.flat[len(names):]:
         ax.set_visible(False)
-    fig.suptitle("Robot path against the reference (o: start of the robot, ■: start of the "
+    fig.suptitle("Robot path against the reference (●: start of the robot, □: start of the "
                  "reference)", fontsize=10)
     _figure_legend(fig, axes.flat[0], 0.06 / nrow)
     return _save(fig, path)
@@ -149,6 +153,8 @@ def velocities_torques(runs: Mapping[str, pd.DataFrame], title: str, path: Path,
         axes[0, 1].plot(first["t"], first["omega_ref"], **REF_STYLE)
     axes[0, 0].set_ylabel("v [m/s]")
     axes[0, 1].set_ylabel("ω [rad/s]")
+    axes[0, 0].set_title("v (solid: measured, dotted: command v_c)", fontsize=9)
+    axes[0, 1].set_title("ω (solid: measured, dotted: command ω_c)", fontsize=9)
     for ax, side in ((axes[1, 0], "right"), (axes[1, 1], "left")):
         ax.axhspan(-tau_max, tau_max, color="tab:green", alpha=0.18)
         ax.set_yscale("symlog", linthresh=tau_max)
@@ -168,14 +174,17 @@ def velocities_torques(runs: Mapping[str, pd.DataFrame], title: str, path: Path,
         pad = 0.15 * (hi - lo) + 1e-3
         ax.set_ylim(lo - pad, hi + pad)
     handles = [Line2D([], [], color=col[n], lw=1.5, label=n) for n in runs]
-    handles += [Line2D([], [], color="grey", lw=1.3, label="measured"),
-                Line2D([], [], color="grey", lw=0.9, ls=":", label="command (v_c, ω_c)")]
+    # a line-style key, not a data series: the label says so
+    handles += [Line2D([], [], color="grey", lw=1.3,
+                       label="line style, any colour: solid = measured v, ω"),
+                Line2D([], [], color="grey", lw=0.9, ls=":",
+                       label="line style, any colour: dotted = command v_c, ω_c")]
     if has_ref:
         handles.append(Line2D([], [], **{**REF_STYLE, "label": "reference (v_r, ω_r)"}))
     handles.append(Patch(color="tab:green", alpha=0.3, label=f"|τ| ≤ τ_max = {tau_max:g} N m"))
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout(rect=(0, 0.07, 1, 1))
-    fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 4), fontsize=8,
+    fig.tight_layout(rect=(0, 0.1, 1, 1))
+    fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 3), fontsize=8,
                frameon=False)
     return _save(fig, path)
 
@@ -239,35 +248,91 @@ def _ceiling(values: np.ndarray, penalty: float) -> float:
     return float(ok.max() * 10.0) if ok.size else 1.0
 
 
-def _penalty_band(ax, ceil: float):
+def _sci(v: float) -> str:
+    return f"{v:.1e}".replace("e+", "e")
+
+
+REF_STYLES = {"thesis gains": {"color": "tab:red", "ls": "--"},
+              "textbook gains": {"color": "tab:purple", "ls": "-."}}
+
+
+def _ref_style(name: str) -> dict:
+    return REF_STYLES.get(name, REF_STYLES["thesis gains"])
+
+
+def _penalty_band(ax, ceil: float, true_values, penalty: float):
+    """Mark the capped part of a log fitness axis: values >= penalty / 2 are drawn on a red band
+    at ``ceil`` (not to scale). The axis is visibly cut below the band (break marks on both
+    spines, a dotted line), the band's tick reads '≥ penalty', and the band's text gives the
+    true values."""
+    from matplotlib.ticker import FixedLocator, NullFormatter
+
+    tv = np.asarray(true_values, dtype=float)
+    tv = tv[np.isfinite(tv) & (tv >= 0.5 * penalty)]
     ax.axhspan(ceil / 1.6, ceil * 1.6, color="tab:red", alpha=0.12)
-    ax.text(0.01, ceil * 1.7, "band: ≥ 1 scenario diverged (penalty fitness)",
-            transform=ax.get_yaxis_transform(), ha="left", va="bottom", fontsize=7,
-            color="tab:red")
+    if tv.size:
+        true = (_sci(tv.min()) if np.isclose(tv.min(), tv.max(), rtol=0.05)
+                else f"{_sci(tv.min())} – {_sci(tv.max())}")
+        text = f"axis cut — band: ≥ 1 scenario diverged, true fitness {true} (not to scale)"
+    else:
+        text = "axis cut — band: diverged (penalty) fitness; none in this panel"
+    ax.text(0.01, ceil * 2.4, text, transform=ax.get_yaxis_transform(), ha="left",
+            va="bottom", fontsize=7, color="tab:red")
     lo, _ = ax.get_ylim()
-    ax.set_ylim(lo, ceil * 8.0)
+    ax.set_ylim(lo, ceil * 12.0)
+    brk = ceil / 3.2  # between the largest finite value (ceil / 10) and the band
+    ax.axhline(brk, color="grey", ls=":", lw=0.8)
+    for x in (0.0, 1.0):
+        for dy in (0.9, 1.1):
+            ax.plot([x - 0.012, x + 0.012], [brk * dy / 1.15, brk * dy * 1.15], color="black",
+                    lw=1.0, transform=ax.get_yaxis_transform(), clip_on=False, zorder=10)
+    # ticks only below the cut, plus one on the band
+    k0, k1 = int(np.floor(np.log10(lo))), int(np.ceil(np.log10(brk)))
+    major = [10.0 ** k for k in range(k0, k1 + 1) if lo <= 10.0 ** k < brk]
+    minor = [m * 10.0 ** k for k in range(k0, k1 + 1) for m in range(2, 10)
+             if lo <= m * 10.0 ** k < brk]
+    ax.yaxis.set_major_locator(FixedLocator(major + [ceil]))
+    ax.yaxis.set_minor_locator(FixedLocator(minor))
+    ax.yaxis.set_minor_formatter(NullFormatter())
+    ax.set_yticks(major + [ceil], [f"$10^{{{int(round(np.log10(t)))}}}$" for t in major]
+                  + [f"≥ {_sci(0.5 * penalty)}"])
+
+
+def _titles(frame: pd.DataFrame, key: str = "controller") -> dict:
+    """{group key: panel/tick title}: the frame's 'title' column when it has one."""
+    if "title" in frame:
+        return dict(zip(frame[key], frame["title"], strict=True))
+    return {k: str(k).upper() for k in frame[key]}
 
 
 def convergence(gens: pd.DataFrame, path: Path, reference: Mapping[str, float] | None = None,
-                ylabel: str = "fitness", penalty: float = 1e12) -> Path:
+                ylabel: str = "fitness", penalty: float = 1e12,
+                reference_name: Mapping[str, str] | None = None) -> Path:
     """Best fitness per generation, one thin line per seed and the median over seeds in bold,
-    one panel per controller. Values at the divergence penalty are drawn on a red band a
-    decade above the finite ones, so that they do not squash the scale.
+    one panel per controller, in the frame's order. Values at the divergence penalty are drawn
+    on a red band a decade above the finite ones (a visibly cut axis), so that they do not
+    squash the scale.
 
     Parameters
     ----------
-    gens : DataFrame with columns controller, seed, gen, best (the run's best-so-far fitness)
-    reference : {controller: fitness of the thesis's gains}, drawn as a horizontal line
-        (inf or >= penalty: the thesis's gains diverge)
+    gens : DataFrame with columns controller (the group key), seed, gen, best (the run's
+        best-so-far fitness) and optionally title (the panel title, e.g. with the experiment)
+    reference : {controller: fitness of reference gains}, drawn as a horizontal line
+        (inf or >= penalty: those gains diverge)
     penalty : the fitness of a diverged scenario
+    reference_name : {controller: what the reference gains are}, default 'thesis gains'
     """
     from matplotlib.ticker import MaxNLocator
 
+    reference = reference or {}
+    names = reference_name or {}
     ctrls = list(dict.fromkeys(gens["controller"]))
+    titles = _titles(gens)
     ncol = min(len(ctrls), 3)
     nrow = int(np.ceil(len(ctrls) / ncol))
-    refs = [v for v in (reference or {}).values() if np.isfinite(v)]
-    ceil = _ceiling(np.concatenate([gens["best"].to_numpy(float), refs]), penalty)
+    refs = [v for c, v in reference.items() if c in ctrls]
+    allv = np.concatenate([gens["best"].to_numpy(float), np.asarray(refs, dtype=float)])
+    ceil = _ceiling(allv, penalty)
     fig, axes = plt.subplots(nrow, ncol, figsize=(5.2 * ncol, 4.0 * nrow), squeeze=False,
                              sharey=True)
     for ax in axes.flat[len(ctrls):]:
@@ -284,21 +349,25 @@ def convergence(gens: pd.DataFrame, path: Path, reference: Mapping[str, float] |
         med = gens[gens["controller"] == ctrl].groupby("gen")["best"].median()
         med = med.where(med < 0.5 * penalty, ceil)
         ax.plot(med.index, med.to_numpy(), color="black", lw=2.2, label="median")
-        if reference and ctrl in reference:
-            r = reference[ctrl]
+        if ctrl in reference:
+            r, name = reference[ctrl], names.get(ctrl, "thesis gains")
             if np.isfinite(r) and r < 0.5 * penalty:
-                ax.axhline(r, color="tab:red", ls="--", lw=1.2, label="thesis gains")
+                ax.axhline(r, lw=1.2, label=name, **_ref_style(name))
             else:
-                ax.text(0.02, 0.03, "thesis gains: fitness ≥ penalty (diverged)",
-                        transform=ax.transAxes, fontsize=8, color="tab:red")
+                any_pen = True
+                ax.axhline(ceil, lw=1.2, label=name, **_ref_style(name))
+                ax.text(0.98, ceil / 1.8, f"{name}: {_sci(r)} (diverged)", ha="right",
+                        va="top", transform=ax.get_yaxis_transform(), fontsize=7,
+                        color=_ref_style(name)["color"])
         ax.set_yscale("log")
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_xlabel("generation")
-        ax.set_title(ctrl.upper(), fontsize=10)
+        ax.set_title(titles[ctrl], fontsize=10)
         ax.grid(alpha=0.3)
     if any_pen:
-        for ax in axes.flat[:len(ctrls)]:
-            _penalty_band(ax, ceil)
+        for ax, ctrl in zip(axes.flat, ctrls, strict=False):
+            own = gens.loc[gens["controller"] == ctrl, "best"].to_numpy(float)
+            _penalty_band(ax, ceil, np.append(own, reference.get(ctrl, np.nan)), penalty)
     for row in axes:
         row[0].set_ylabel(f"best so far, {ylabel}")
     # one legend for all panels, below them, so that it hides no line
@@ -313,47 +382,53 @@ def convergence(gens: pd.DataFrame, path: Path, reference: Mapping[str, float] |
 
 
 def fitness_box(best: pd.DataFrame, path: Path, reference: Mapping[str, float] | None = None,
-                ylabel: str = "fitness", penalty: float = 1e12) -> Path:
+                ylabel: str = "fitness", penalty: float = 1e12,
+                reference_name: Mapping[str, str] | None = None) -> Path:
     """Box plot of the best fitness per controller over seeds, each seed as a dot; a seed whose
     best still diverges is drawn on the red penalty band (see :func:`convergence`).
 
     Parameters
     ----------
-    best : DataFrame with columns controller, best_fitness
+    best : DataFrame with columns controller (the group key), best_fitness and optionally
+        title (the tick label)
+    reference, penalty, reference_name : as in :func:`convergence`
     """
+    names = reference_name or {}
     ctrls = list(dict.fromkeys(best["controller"]))
+    titles = _titles(best)
     refs = {c: v for c, v in (reference or {}).items() if c in ctrls}
     allv = np.concatenate([best["best_fitness"].to_numpy(float),
-                           [v for v in refs.values() if np.isfinite(v)]])
+                           np.asarray(list(refs.values()), dtype=float)])
     ceil = _ceiling(allv, penalty)
     data = []
     for c in ctrls:
         d = best.loc[best["controller"] == c, "best_fitness"].to_numpy(dtype=float)
         data.append(np.where(d >= 0.5 * penalty, ceil, d))
-    fig, ax = plt.subplots(figsize=(1.6 * len(ctrls) + 3.0, 4.0))
+    fig, ax = plt.subplots(figsize=(1.9 * len(ctrls) + 3.0, 4.4))
     ax.boxplot(data, whis=(0, 100), widths=0.5)
-    ax.set_xticks(range(1, len(ctrls) + 1), [c.upper() for c in ctrls])
+    ax.set_xticks(range(1, len(ctrls) + 1), [titles[c] for c in ctrls], fontsize=8)
     rng = np.random.default_rng(0)  # jitter only
     for i, d in enumerate(data, start=1):
         ax.plot(i + rng.uniform(-0.08, 0.08, d.size), d, "o", color="tab:blue", ms=4, alpha=0.7)
-    labelled = False
+    labelled = set()
     for i, c in enumerate(ctrls, start=1):
         if c not in refs:
             continue
-        r = refs[c]
-        if np.isfinite(r) and r < 0.5 * penalty:
-            ax.plot([i - 0.3, i + 0.3], [r] * 2, color="tab:red", ls="--", lw=1.3,
-                    label="thesis gains" if not labelled else None)
-            labelled = True
-        else:
-            ax.plot([i - 0.3, i + 0.3], [ceil] * 2, color="tab:red", ls="--", lw=1.3)
-            ax.annotate("thesis gains: ≥ penalty", (i, ceil * 1.15), ha="center", va="bottom",
-                        fontsize=7, color="tab:red")
+        r, name = refs[c], names.get(c, "thesis gains")
+        st = _ref_style(name)
+        y = r if np.isfinite(r) and r < 0.5 * penalty else ceil
+        ax.plot([i - 0.3, i + 0.3], [y] * 2, lw=1.3,
+                label=name if name not in labelled else None, **st)
+        labelled.add(name)
+        if y == ceil:
+            ax.annotate(f"{name}: {_sci(r)}", (i, ceil * 1.15), ha="center", va="bottom",
+                        fontsize=7, color=st["color"])
     pos = allv[allv > 0]
-    if pos.size and (ceil / pos.min() > 20 or np.any(allv >= 0.5 * penalty)):
+    diverged = bool(np.any(allv >= 0.5 * penalty))
+    if pos.size and (ceil / pos.min() > 20 or diverged):
         ax.set_yscale("log")
-    if np.any(allv >= 0.5 * penalty):
-        _penalty_band(ax, ceil)
+    if diverged:
+        _penalty_band(ax, ceil, allv, penalty)
     ax.set_ylabel(f"best {ylabel}")
     ax.set_title("Best fitness per controller over seeds (whiskers: min-max)", fontsize=9)
     ax.grid(alpha=0.3, axis="y")

@@ -33,6 +33,7 @@ import numpy as np
 import pandas as pd
 
 from twmr_core import (
+    DEFAULT_GAINS,
     GENE_NAMES,
     THESIS_GAINS,
     ControllerOptions,
@@ -48,6 +49,7 @@ from .cli import UserError
 from .storage import read_meta
 
 DEFAULT_CONFIG = "experiments/thesis.toml"
+CONTROLLER_ORDER = ("afsmc", "smc", "kanayama")  # the order of every per-controller listing
 TABLES = ("gains", "tracking", "controllers", "controllers_best_run", "feasibility",
           "saturation", "notes_filter", "notes_d", "notes_bounds", "notes_smc")
 
@@ -329,6 +331,7 @@ class Report:
     parts: list = field(default_factory=list)
     tables: dict = field(default_factory=dict)
     figures: list = field(default_factory=list)
+    headline_md: str = ""
 
     def h(self, level: int, text: str):
         self.parts.append(f"{'#' * level} {text}\n")
@@ -785,6 +788,12 @@ def _labelled_runs(experiments: list[Experiment]) -> pd.DataFrame:
         r["_exp"] = exp.name
         frames.append(r)
     runs = pd.concat(frames, ignore_index=True)
+    # experiment (main first) then controller in a fixed order, everywhere the runs are shown
+    exp_order = {e.name: i for i, e in enumerate(experiments)}
+    ctrl_order = {c: i for i, c in enumerate(CONTROLLER_ORDER)}
+    runs = runs.iloc[np.lexsort((runs["seed"].to_numpy(),
+                                 runs["controller"].map(lambda c: ctrl_order.get(c, 99)),
+                                 runs["_exp"].map(exp_order)))].reset_index(drop=True)
     n_exp = runs.groupby("controller")["_exp"].nunique()
     runs["label"] = [c if n_exp[c] == 1 else f"{c} ({e})"
                      for c, e in zip(runs["controller"], runs["_exp"], strict=True)]
@@ -890,16 +899,28 @@ def _operator_summary(runs: pd.DataFrame) -> str:
 
 
 def convergence_frame(experiments: list[Experiment], runs: pd.DataFrame) -> pd.DataFrame:
-    """Best-so-far fitness per generation of every run: controller (label), seed, gen, best."""
+    """Best-so-far fitness per generation of every run: controller (label), title, seed, gen,
+    best; in the order of ``runs`` (experiment, then controller)."""
+    titles = panel_titles(runs)
     frames = []
     for exp in experiments:
         g = exp.generations.merge(
             runs.loc[runs["_exp"] == exp.name, ["run_id", "label", "seed"]], on="run_id")
         g = g.sort_values(["run_id", "gen"])
         g["best"] = g.groupby("run_id")["min"].cummin()
+        g["title"] = g["label"].map(titles)
         frames.append(g.rename(columns={"label": "controller"})[
-            ["controller", "seed", "gen", "best"]])
-    return pd.concat(frames, ignore_index=True)
+            ["controller", "title", "seed", "gen", "best"]])
+    out = pd.concat(frames, ignore_index=True)
+    order = {lab: i for i, lab in enumerate(dict.fromkeys(runs["label"]))}  # runs' order
+    return out.iloc[np.lexsort((out["gen"].to_numpy(), out["seed"].to_numpy(),
+                                out["controller"].map(order).to_numpy()))].reset_index(drop=True)
+
+
+def panel_titles(runs: pd.DataFrame) -> dict:
+    """{label: 'CONTROLLER, experiment NAME'} for the figures' panels and ticks."""
+    return {lab: f"{c.upper()}, experiment {e}" for lab, c, e in
+            zip(runs["label"], runs["controller"], runs["_exp"], strict=True)}
 
 
 # --------------------------------------------------------------------------------------------
@@ -999,7 +1020,7 @@ def _write(results: Path, out: Path, log, main: str | None):
                 thesis_fitness[label] = exp.setup.fitness(c, THESIS_GAINS[c])
 
     rep.h(1, "twmr report: the thesis's AFSMC/SMC comparison, reproduced")
-    rep.p(_intro(results, experiments, setup))
+    rep.p(_intro(results, experiments, setup, _robustness_module(results) is not None))
     _headline(rep, setup, thesis_main, tuned_metrics, tuned_label, ctrl, runs, thesis_fitness)
     if runs is not None:
         section_gains(rep, runs)
@@ -1047,7 +1068,9 @@ def _write(results: Path, out: Path, log, main: str | None):
     _robustness(rep, results)
     (out / "README.md").write_text(rep.text(), encoding="utf-8")
     (out / "headline.md").write_text(_headline_md(rep), encoding="utf-8")
-    log(f"report: {len(rep.tables)} tables, {len(rep.figures)} figures")
+    n_csv = len(list((out / "tables").glob("*.csv")))
+    n_png = len(list((out / "figures").glob("*.png")))
+    log(f"report: {n_csv} tables (CSV), {n_png} figures (PNG)")
 
 
 def _check_reproduced(res: dict, stored: dict):
@@ -1061,7 +1084,8 @@ def _check_reproduced(res: dict, stored: dict):
                             f"metrics.parquet holds {b!r}: the results do not match this code")
 
 
-def _intro(results: Path, experiments: list[Experiment], setup: Setup) -> str:
+def _intro(results: Path, experiments: list[Experiment], setup: Setup,
+           robustness: bool = False) -> str:
     lines = ["Built by `twmr report` from the tune results under "
              f"`{results.as_posix()}/`. Every number here is computed from those Parquet files "
              "or simulated by this project; the thesis's own numbers appear only in the "
@@ -1070,17 +1094,20 @@ def _intro(results: Path, experiments: list[Experiment], setup: Setup) -> str:
         meta = read_meta(exp.path / "runs.parquet")
         ctrls = ", ".join(dict.fromkeys(exp.runs["controller"]))
         lines.append(f"- experiment `{exp.name}`: {ctrls}; {exp.runs['seed'].nunique()} seeds; "
+                     f"{plant_text(exp.setup)}; "
                      f"git commit {meta.get('git_commit') or 'unknown'}"
                      + (f"; left out (unfinished): {', '.join(exp.left_out)}"
                         if exp.left_out else ""))
     sc = setup.scenarios
+    plant = "" if experiments else f"; plant: {plant_text(setup)}"
     lines.append(f"- scenarios: {'; '.join(s.name for s in sc)} (T = {sc[0].T:g} s, "
-                 f"dt = {sc[0].dt * 1e3:g} ms); plant: {plant_text(setup)}")
+                 f"dt = {sc[0].dt * 1e3:g} ms){plant}")
     lines.append("- contents: [1 gains](#1-gains-tables-51-52), "
                  "[2 tracking](#2-tracking-tables-5356), "
                  "[3 SMC vs AFSMC](#3-smc-against-afsmc-over-seeds), "
                  "[4 feasibility](#4-feasibility-peak-wheel-torque-against-τ_max), "
-                 "[5 reproduction notes](#5-reproduction-notes), [6 figures](#6-figures)")
+                 "[5 reproduction notes](#5-reproduction-notes), [6 figures](#6-figures)"
+                 + (", [7 robustness](#7-robustness)" if robustness else ""))
     return "\n".join(lines)
 
 
@@ -1101,7 +1128,7 @@ def _headline(rep: Report, setup, thesis_runs, tuned_metrics, tuned_label, ctrl,
     rep.h(2, "Headline: RMS e_pos [m] per scenario")
     md = md_table(df)
     rep.parts.append(md)
-    rep.tables["_headline_md"] = md
+    rep.headline_md = md
     if runs is not None:
         med = runs.groupby("label", sort=False)["best_fitness"].median()
         pen = setup.options.penalty
@@ -1111,8 +1138,13 @@ def _headline(rep: Report, setup, thesis_runs, tuned_metrics, tuned_label, ctrl,
 
 
 def _headline_md(rep: Report) -> str:
-    return ("Headline of [report/README.md](report/README.md): RMS position error [m] per "
-            "scenario\n\n" + rep.tables["_headline_md"])
+    """The headline table for the project's top-level README.md: its link is relative to the
+    repository root (where it is pasted), not to report/ where this file is written."""
+    return ("<!-- written by `twmr report` to be pasted into the top-level README.md: the link "
+            "below is relative to the repository root, so it does not resolve from report/ "
+            "itself -->\n"
+            "Headline of [report/README.md](report/README.md): RMS position error [m] per "
+            "scenario\n\n" + rep.headline_md)
 
 
 def _figures(rep: Report, setup, ctrl, thesis_runs, tuned_sets, experiments, runs,
@@ -1152,32 +1184,50 @@ def _figures(rep: Report, setup, ctrl, thesis_runs, tuned_sets, experiments, run
                "Input membership functions of Table 4.1 (Fig 4.3)")
     if runs is not None:
         ref = dict(thesis_fitness)
+        ref_name = dict.fromkeys(ref, "thesis gains")
+        # Kanayama has no thesis gains: its textbook-style start (DEFAULT_GAINS) instead
+        for label, sub in runs.groupby("label", sort=False):
+            c = sub["controller"].iloc[0]
+            if label not in ref and c in DEFAULT_GAINS:
+                exp = next(e for e in experiments if e.name == sub["_exp"].iloc[0])
+                ref[label] = exp.setup.fitness(c, DEFAULT_GAINS[c])
+                ref_name[label] = "textbook gains"
         pen = min(e.setup.options.penalty for e in experiments)
         metrics = {e.setup.config.fitness.metric for e in experiments}
         ylabel = f"fitness: weighted Σ {'/'.join(sorted(metrics)).upper()}"
         rep.figure(figures.convergence(convergence_frame(experiments, runs),
                                        fig_dir / "ga_convergence.png", ref, ylabel=ylabel,
-                                       penalty=pen),
+                                       penalty=pen, reference_name=ref_name),
                    "GA convergence: best fitness so far per generation, one line per seed, "
-                   "median in black; dashed: the thesis's gains")
-        rep.figure(figures.fitness_box(runs.rename(columns={"controller": "_c",
-                                                            "label": "controller"}),
-                                       fig_dir / "fitness_box.png", ref, ylabel=ylabel,
-                                       penalty=pen),
-                   "Best fitness per controller over seeds")
+                   "median in black; dashed red: the thesis's gains (Tables 5.1, 5.2); "
+                   "dash-dotted purple: Kanayama's textbook-style gains (not tuned); the red "
+                   "band marks a cut axis: diverged (penalty) fitness, not to scale")
+        box = runs.rename(columns={"controller": "_c", "label": "controller"})
+        box["title"] = box["controller"].map(panel_titles(runs)).str.replace(
+            ", experiment ", "\nexperiment ", regex=False)
+        rep.figure(figures.fitness_box(box, fig_dir / "fitness_box.png", ref, ylabel=ylabel,
+                                       penalty=pen, reference_name=ref_name),
+                   "Best fitness per controller over seeds (the red band marks a cut axis: "
+                   "diverged (penalty) fitness, true value in its label)")
     else:
         rep.p("No tune results: the GA figures are left out.")
 
 
-def _robustness(rep: Report, results: Path):
-    """Section 7 from `twmr robustness` (pipeline.report_robustness), when its table exists."""
+def _robustness_module(results: Path):
+    """pipeline.report_robustness when it exists and ``results`` holds a robustness table."""
     try:
         mod = importlib.import_module("pipeline.report_robustness")
     except ModuleNotFoundError as exc:
         if exc.name == "pipeline.report_robustness":
-            return
+            return None
         raise
-    if not mod.find_tables(results):
+    return mod if mod.find_tables(results) else None
+
+
+def _robustness(rep: Report, results: Path):
+    """Section 7 from `twmr robustness` (pipeline.report_robustness), when its table exists."""
+    mod = _robustness_module(results)
+    if mod is None:
         return
     rep.h(2, "7. Robustness")
     rep.p(mod.robustness_section(results, rep.out))

@@ -32,6 +32,7 @@ from .robustness import OUT_FILE, summarize  # noqa: E402
 from .storage import read_meta  # noqa: E402
 
 DPI = 110
+MIN_BOX = 5                # fewer surviving runs than this are drawn as points, not a box
 SUPPORT_SUCCESS = 0.90     # success rate that counts as robust [-]
 SUPPORT_DROP = 0.05        # largest drop of the success rate a disturbance may cause [-]
 CRITERIA = (
@@ -68,7 +69,9 @@ def _boxes(best: pd.DataFrame, column: str, ylabel: str, title: str, path: Path,
            hline: float | None = None, hlabel: str = "", ymax: float | None = None) -> Path:
     """One panel per scenario (pooling them would mix errors of very different size); per
     controller a box per condition. Diverged runs are left out of the boxes and counted at the
-    bottom of the panel; with ``ymax``, values above it are counted at the top."""
+    bottom of the panel; a condition where every run diverged gets no box but a hatched column
+    marked "all diverged", one with fewer than :data:`MIN_BOX` survivors shows them as points;
+    with ``ymax``, values above it are counted at the top."""
     ctrls = list(dict.fromkeys(best.controller))
     scen = list(dict.fromkeys(best.sort_values("scenario_index").scenario))
     conds = ((False, False), (False, True), (True, False), (True, True))
@@ -77,7 +80,7 @@ def _boxes(best: pd.DataFrame, column: str, ylabel: str, title: str, path: Path,
     fig, axes = plt.subplots(nrow, ncol, figsize=(6.2 * ncol, 3.6 * nrow), squeeze=False,
                              sharey=True)
     for ax, name in zip(axes.flat, scen, strict=False):
-        pos, data, cols, notes, above = [], [], [], [], []
+        pos, data, cols, notes, above, all_div = [], [], [], [], [], []
         for i, c in enumerate(ctrls):
             for j, (sat, dist_on) in enumerate(conds):
                 sel = best[(best.controller == c) & (best.saturation == sat)
@@ -85,13 +88,29 @@ def _boxes(best: pd.DataFrame, column: str, ylabel: str, title: str, path: Path,
                 ok = sel[~sel.diverged][column].to_numpy(float)
                 ok = ok[np.isfinite(ok) & (ok > 0)]
                 x = 5 * i + j
-                pos.append(x)
-                data.append(ok if ok.size else np.array([np.nan]))
-                cols.append(_COND_COLOURS[(sat, dist_on)])
-                if sel.diverged.any():
-                    notes.append((x, int(sel.diverged.sum())))
+                n_div = int(sel.diverged.sum())
+                if len(sel) and n_div == len(sel):
+                    # nothing but diverged runs: no box (a diverged run's metrics stop at the
+                    # divergence), a hatched column and the count instead
+                    ax.axvspan(x - 0.4, x + 0.4, fc="none", ec="darkred", hatch="///", lw=0,
+                               alpha=0.5)
+                    all_div.append((x, n_div))
+                    continue
+                if 0 < ok.size < MIN_BOX:
+                    # too few survivors for a box: the values themselves
+                    ax.plot([x] * ok.size, ok, "D", color=_COND_COLOURS[(sat, dist_on)],
+                            mec="black", ms=4)
+                    ok = ok[:0]
+                if ok.size:
+                    pos.append(x)
+                    data.append(ok)
+                    cols.append(_COND_COLOURS[(sat, dist_on)])
+                if n_div:
+                    notes.append((x, n_div))
                 if ymax is not None and (ok > ymax).any():
                     above.append((x, int((ok > ymax).sum())))
+        if not data:  # keep the box plot's calls below valid
+            data, pos, cols = [np.array([np.nan])], [0], ["none"]
         bp = ax.boxplot(data, positions=pos, widths=0.8, patch_artist=True, showfliers=True,
                         flierprops={"ms": 2.5, "alpha": 0.5})
         for patch, col in zip(bp["boxes"], cols, strict=True):
@@ -109,6 +128,7 @@ def _boxes(best: pd.DataFrame, column: str, ylabel: str, title: str, path: Path,
                             xytext=(0, -9), textcoords="offset points", ha="center",
                             fontsize=6.5, color="black")
         ax.set_xticks([5 * i + 1.5 for i in range(len(ctrls))])
+        ax.set_xlim(-1, 5 * len(ctrls) - 1)
         ax.set_xticklabels(ctrls)
         ax.set_title(name, fontsize=10)
         ax.grid(alpha=0.3, axis="y")
@@ -116,6 +136,10 @@ def _boxes(best: pd.DataFrame, column: str, ylabel: str, title: str, path: Path,
             ax.annotate(f"{k}\ndiv.", (x, 0), xycoords=("data", "axes fraction"),
                         xytext=(0, 3), textcoords="offset points", ha="center", fontsize=6.5,
                         color="darkred")
+        for x, k in all_div:
+            ax.annotate(f"all {k}\ndiverged", (x, 0.5), xycoords=("data", "axes fraction"),
+                        ha="center", va="center", fontsize=6.5, color="darkred", rotation=90,
+                        bbox={"fc": "white", "ec": "none", "alpha": 0.8, "pad": 1})
     for ax in axes.flat[len(scen):]:
         ax.set_visible(False)
     for ax in axes[:, 0]:
@@ -126,9 +150,9 @@ def _boxes(best: pd.DataFrame, column: str, ylabel: str, title: str, path: Path,
         handles.append(plt.Line2D([0], [0], color="black", ls="--"))
         labels.append(hlabel)
     fig.legend(handles, labels, fontsize=8, loc="lower center", ncol=len(labels),
-               frameon=False)
+               frameon=False, title="evaluation condition", title_fontsize=8)
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout(rect=(0, 0.05, 1, 1))
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path
@@ -156,7 +180,8 @@ def _success_bars(summ: pd.DataFrame, title: str, path: Path) -> Path:
     ax.set_ylabel("success rate [%]")
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3, axis="y")
-    ax.legend(fontsize=8, ncol=4, loc="upper center")
+    ax.legend(fontsize=8, ncol=4, loc="upper center", title="evaluation condition",
+              title_fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
@@ -287,6 +312,11 @@ def experiment_section(path: Path, out_dir: Path) -> str:
     tol = rob.get("success_tol", 0.05)
     nom = cfg.get("robot", {}).get("nominal") or {}
     r_nom, l_nom = float(nom.get("r", 0.135)), float(nom.get("L", 0.33))
+    plant = cfg.get("robot", {}).get("plant") or {}
+    # the experiment's name may equal a condition label ("saturated"): say what it tuned with
+    tuned = (f"tuned with |τ| ≤ {float(plant.get('tau_max', tau_max)):g} N m"
+             if plant.get("saturation") else "tuned with ideal actuators")
+    exp_title = f"experiment: {name} ({tuned})"
     fig_dir, tab_dir = out_dir / "figures", out_dir / "tables"
     fig_dir.mkdir(parents=True, exist_ok=True)
     tab_dir.mkdir(parents=True, exist_ok=True)
@@ -314,7 +344,7 @@ def experiment_section(path: Path, out_dir: Path) -> str:
              "phase": " rad", "cutoff": " Hz"}
     dist_txt = ", ".join([f"kind = {dist.get('kind', 'none')}"]
                          + [f"{k} = {dist[k]}{units[k]}" for k in keys if k in dist])
-    lines = [f"### Experiment `{name}`\n",
+    lines = [f"### Experiment `{name}` ({tuned})\n",
              f"{n_draws} perturbed robots (seed {rob.get('seed', '?')}) from `[uncertainty]`: "
              f"m × {unc.get('m')}, I × {unc.get('I')}, d ∈ {unc.get('d')} m, r × {unc.get('r')}, "
              f"L × {unc.get('L')}, disturbance scale × {unc.get('disturbance')}. Each robot runs "
@@ -343,17 +373,18 @@ def experiment_section(path: Path, out_dir: Path) -> str:
 
     figs = [
         (_boxes(best, "rms_e_pos", "RMS e_pos [m]",
-                f"{name}: RMS position error over {n_draws} perturbed robots x scenarios",
+                f"{exp_title}: RMS position error over {n_draws} perturbed robots x scenarios",
                 fig_dir / f"{stem}_rms_e_pos.png"),
          "RMS e_pos over the draws, per scenario and controller (best run), for the four "
          "conditions"),
         (_boxes(best, "max_abs_tau", "max |τ| commanded [N m]",
-                f"{name}: peak commanded wheel torque over the draws",
+                f"{exp_title}: peak commanded wheel torque over the draws",
                 fig_dir / f"{stem}_max_tau.png", hline=tau_max,
                 hlabel=f"τ_max = {tau_max:g} N m", ymax=1e9),
          "Peak commanded wheel torque over the draws (dashed: the actuator limit; "
          "'k ↑': k runs above the top of the axis, 10^9 N m)"),
-        (_success_bars(summ, f"{name}: success rate (final e_pos < {tol:g} m, no divergence)",
+        (_success_bars(summ, f"{exp_title}\nsuccess rate per evaluation condition (final "
+                             f"e_pos < {tol:g} m, no divergence)",
                        fig_dir / f"{stem}_success.png"),
          "Success rate per controller and condition"),
     ]

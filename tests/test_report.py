@@ -220,14 +220,23 @@ def test_robustness_section_when_its_table_exists(built, tmp_path):
     shutil.copytree(built / "results", results)
     assert cli.main(["robustness", "--results", str(results / "tiny"), "--draws", "2",
                      "--n-jobs", "1"]) == 0
-    out = report.build_report(results, tmp_path / "report", log=lambda s: None)
+    logged = []
+    out = report.build_report(results, tmp_path / "report", log=logged.append)
     text = (out / "README.md").read_text()
     assert "## 7. Robustness" in text
+    assert "[7 robustness](#7-robustness)" in text.split("\n## ")[0]  # in the contents line
+    # the count printed is the count written
+    n_csv, n_png = len(list((out / "tables").glob("*.csv"))), len(list(
+        (out / "figures").glob("*.png")))
+    assert f"report: {n_csv} tables (CSV), {n_png} figures (PNG)" in logged
     figs = set(re.findall(r"\]\((figures/[^)]+\.png)\)", text))
     assert len(figs) > len(EXPECTED_FIGURES)
     assert all((out / f).is_file() for f in figs)
     # without the table there is no such section (the main fixture's report)
-    assert "## 7. Robustness" not in (built / "report" / "README.md").read_text()
+    plain = (built / "report" / "README.md").read_text()
+    assert "## 7. Robustness" not in plain and "#7-robustness" not in plain
+    # each experiment's line names its plant
+    assert "- experiment `tiny`: afsmc, smc; 2 seeds; ideal actuators" in plain
 
 
 def test_unfinished_runs_are_left_out_and_listed(built, tmp_path):
@@ -240,3 +249,42 @@ def test_unfinished_runs_are_left_out_and_listed(built, tmp_path):
     exp = report.load_experiment(dst)
     assert exp.left_out == ["smc-s2"]
     assert "smc-s2" not in set(exp.runs["run_id"]) and len(exp.runs) == 3
+
+
+def test_robustness_boxes_mark_an_all_diverged_group(tmp_path, monkeypatch):
+    """A condition where every run diverged gets no box (its metrics stop at the divergence)."""
+    import matplotlib.axes
+
+    from pipeline import report_robustness as rr
+
+    rows = []
+    for sat in (False, True):
+        for dist in (False, True):
+            for draw in range(6):
+                # saturated, undisturbed: all diverged; saturated + disturbance: 2 survivors
+                div = (sat and not dist) or (sat and dist and draw >= 2)
+                rows.append({"controller": "smc", "saturation": sat, "disturbed": dist,
+                             "scenario": "line", "scenario_index": 0, "draw": draw,
+                             "diverged": div, "rms_e_pos": 0.1 + 0.01 * draw})
+    best = pd.DataFrame(rows)
+    boxed = []
+    real = matplotlib.axes.Axes.boxplot
+
+    def spy(self, data, *a, positions=None, **kw):
+        boxed.extend(p for p, d in zip(positions, data, strict=True) if np.isfinite(d).any())
+        return real(self, data, *a, positions=positions, **kw)
+
+    notes = []
+    real_note = matplotlib.axes.Axes.annotate
+
+    def spy_note(self, text, *a, **kw):
+        notes.append(text)
+        return real_note(self, text, *a, **kw)
+
+    monkeypatch.setattr(matplotlib.axes.Axes, "boxplot", spy)
+    monkeypatch.setattr(matplotlib.axes.Axes, "annotate", spy_note)
+    out = rr._boxes(best, "rms_e_pos", "RMS e_pos [m]", "t", tmp_path / "b.png")
+    assert out.is_file()
+    # boxes only for the ideal conditions (0, 1); 2 survivors of 6 are points, not a box
+    assert sorted(boxed) == [0, 1]
+    assert "all 6\ndiverged" in notes and "4\ndiv." in notes
