@@ -47,7 +47,7 @@ from .cli import UserError
 from .config import Experiment, load_experiment
 from .ga import ExperimentFitness, GAResult, run_ga
 from .parallel import BACKENDS, BatchEvaluator
-from .storage import provenance, write_table
+from .storage import provenance, read_meta, write_table
 
 # Every gene column any controller can have, in one fixed order, so that the tables have the same
 # schema whatever the experiment's controllers (a gene a controller lacks is NaN).
@@ -87,7 +87,11 @@ def add_arguments(p):
                    help="dask.distributed scheduler address, e.g. tcp://host:8786")
     p.add_argument("--resume", action="store_true",
                    help="continue interrupted runs from OUT/<experiment>/checkpoints/")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar (it is off anyway when stderr is not a terminal)")
+    p.add_argument("--force", action="store_true",
+                   help="replace results that another configuration of this experiment wrote "
+                        "in --out (refused by default)")
     p.add_argument("--stop-after", type=int, default=None, metavar="GEN",
                    help="stop each run after generation GEN, as an interruption would "
                         "(for testing --resume)")
@@ -188,7 +192,8 @@ def reference_fitness(exp: Experiment, controller: str, evaluator) -> float:
 
 def tune_experiment(exp: Experiment, out: str | Path = "results", *, n_jobs: int = 2,
                     backend: str = "threading", scheduler: str | None = None, resume: bool = False,
-                    stop_after: int | None = None, progress: bool = True) -> TuneResult:
+                    stop_after: int | None = None, progress: bool = True,
+                    force: bool = False) -> TuneResult:
     """Run every (controller, seed) GA of ``exp`` and write the tables to ``out/<name>/``.
 
     Parameters
@@ -198,7 +203,10 @@ def tune_experiment(exp: Experiment, out: str | Path = "results", *, n_jobs: int
     n_jobs, backend, scheduler : how each generation's batch is split (see pipeline.parallel)
     resume : bool — continue from the checkpoints in ``out/<name>/checkpoints``
     stop_after : int, optional — stop each run after this generation
-    progress : bool — show a tqdm bar per run
+    progress : bool — show a tqdm bar per run (only when stderr is a terminal)
+    force : bool — replace tables in ``out/<name>/`` that another configuration wrote (by
+        default that is refused, so that e.g. a ``--seeds 1`` run cannot silently replace a
+        five-seed batch)
 
     Returns
     -------
@@ -219,6 +227,16 @@ def tune_experiment(exp: Experiment, out: str | Path = "results", *, n_jobs: int
 
     t0 = time.perf_counter()
     out_dir = Path(out) / exp.name
+    old_runs = out_dir / "runs.parquet"
+    if old_runs.exists() and not force:
+        old = read_meta(old_runs)
+        if old.get("config_hash") != exp.config_hash():
+            cfg = old.get("config") or {}
+            raise UserError(
+                f"{out_dir} holds the results of another configuration of '{exp.name}' "
+                f"(config {old.get('config_hash')}: controllers {cfg.get('controllers')}, "
+                f"seeds {cfg.get('seeds')}); this one (config {exp.config_hash()}) would "
+                "replace them: give another --out, or --force to replace them")
     key = run_key(exp)
     packed = pack_scenarios(exp.fitness_scenarios(), exp.nominal)
     table_scenarios = exp.nominal_scenarios()
@@ -234,8 +252,9 @@ def tune_experiment(exp: Experiment, out: str | Path = "results", *, n_jobs: int
             fitness = ExperimentFitness(exp, evaluator)
             for seed in exp.seeds:
                 rid = run_id(controller, seed)
-                with tqdm(total=exp.ga.generations, desc=rid, unit="gen", disable=not progress,
-                          file=sys.stderr, dynamic_ncols=True, leave=True) as bar:
+                with tqdm(total=exp.ga.generations, desc=rid, unit="gen",
+                          disable=None if progress else True, file=sys.stderr,
+                          dynamic_ncols=True, leave=True) as bar:
                     res = run_ga(exp, controller, seed, fitness, run_key=key,
                                  checkpoint=out_dir / "checkpoints" / f"{rid}.pkl",
                                  resume=resume, stop_after=stop_after, progress=bar)
@@ -296,7 +315,8 @@ def run(args) -> int:
         exp = exp.with_overrides(**overrides)
     result = tune_experiment(exp, args.out, n_jobs=args.n_jobs, backend=args.backend,
                              scheduler=args.scheduler, resume=args.resume,
-                             stop_after=args.stop_after, progress=not args.no_progress)
+                             stop_after=args.stop_after, progress=not args.no_progress,
+                             force=args.force)
     print(summary(result))
     print(f"tables: {result.out_dir}/{{{','.join(TABLES)}}}.parquet")
     return 0

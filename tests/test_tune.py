@@ -188,7 +188,21 @@ def test_resume_refuses_a_changed_config(tiny_run, tmp_path, capsys):
     with pytest.raises(SystemExit) as info:
         _tune(changed, tmp_path, "--n-jobs", "1", "--resume", "--seeds", "1")
     assert info.value.code == 2
-    assert "another run or config" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "another run or config" in err or "another configuration" in err
+
+
+def test_a_different_config_does_not_silently_replace_results(tiny_run, tmp_path, capsys):
+    """--seeds 1 into a folder of a two-seed batch is refused, unless --force."""
+    cfg, out, ref = tiny_run
+    assert _tune(cfg, tmp_path, "--n-jobs", "1") == 0
+    with pytest.raises(SystemExit) as info:
+        _tune(cfg, tmp_path, "--n-jobs", "1", "--seeds", "1")
+    assert info.value.code == 2
+    assert "another configuration" in capsys.readouterr().err
+    _assert_tables_equal(ref, _read(tmp_path))          # untouched
+    assert _tune(cfg, tmp_path, "--n-jobs", "1", "--seeds", "1", "--force") == 0
+    assert set(_read(tmp_path)["runs"]["seed"]) == {1}
 
 
 def test_run_key_ignores_seed_list_only():
