@@ -6,8 +6,9 @@ STAMP  := $(VENV)/.installed
 CONFIG ?= experiments/thesis.toml
 OUT    ?= results
 N_JOBS ?= 2
+DRAWS  ?= 200
 
-.PHONY: help install test test-all lint simulate tune report bench clean
+.PHONY: help install test test-all lint simulate tune robustness report bench clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*##' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -35,9 +36,19 @@ simulate: $(STAMP)  ## one default AFSMC run (eight, q0 = 1 2 pi/2) -> results/s
 		--T 5 --out $(OUT)/simulate.parquet
 
 tune: $(STAMP)  ## the thesis GA batch (AFSMC + SMC, 30 x 30, 5 seeds) -> results/
-	$(BIN)/twmr tune --config $(CONFIG) --out $(OUT) --n-jobs $(N_JOBS)
+	$(BIN)/twmr tune --config $(CONFIG) --out $(OUT) --n-jobs $(N_JOBS) --force
 
-report: $(STAMP)  ## tables and figures from results/ -> report/
+# What the report reads; each is (re)made when missing or older than what it is made from.
+$(OUT)/thesis/runs.parquet: experiments/thesis.toml | $(STAMP)
+	$(BIN)/twmr tune --config experiments/thesis.toml --out $(OUT) --n-jobs $(N_JOBS) --force
+$(OUT)/saturated/runs.parquet: experiments/saturated.toml | $(STAMP)
+	$(BIN)/twmr tune --config experiments/saturated.toml --out $(OUT) --n-jobs $(N_JOBS) --force
+$(OUT)/%/robustness.parquet: $(OUT)/%/runs.parquet
+	$(BIN)/twmr robustness --results $(OUT)/$* --draws $(DRAWS) --n-jobs $(N_JOBS)
+
+robustness: $(OUT)/thesis/robustness.parquet $(OUT)/saturated/robustness.parquet  ## Monte Carlo robustness of both experiments
+
+report: $(STAMP) $(OUT)/thesis/robustness.parquet $(OUT)/saturated/robustness.parquet  ## tables and figures -> report/ (tunes and runs robustness first if needed)
 	$(BIN)/twmr report --results $(OUT) --out report --config $(CONFIG) --n-jobs $(N_JOBS)
 
 bench: $(STAMP)  ## performance benchmark -> results/bench/bench.parquet

@@ -1,4 +1,4 @@
-"""Benchmark the simulator and the GA (issue 5); print a table, write <out>/bench.parquet.
+"""Benchmark the simulator and the GA; print a table, write <out>/bench.parquet.
 
 Every figure is measured in this run next to its baseline and reported with the ratio, so that
 a loaded machine moves both alike. Times are the best of several repeats (wall clock).
@@ -19,7 +19,7 @@ scaling     population 30, 300, 3000 and T = 5, 10, 20 s (ns per individual-step
 compile     the first call in a fresh process: cold (empty NUMBA_CACHE_DIR) and cached
 memory      peak RSS of a process that evaluates 30 or 3000 individuals
 
-Targets (issue 5): <= 40 ns per individual-step per core; <= 12 ms per population on 2 cores;
+Targets: <= 40 ns per individual-step per core; <= 12 ms per population on 2 cores;
 <= 0.5 s per GA run; <= 10 s for `make tune`; 3000 individuals within 50 MB of 30.
 """
 
