@@ -323,9 +323,6 @@ class Experiment:
 
     # -- genes ----------------------------------------------------------------------------
 
-    def gene_names(self, controller: str) -> tuple:
-        return GENE_NAMES[controller]
-
     def bounds_array(self, controller: str) -> np.ndarray:
         """Gene bounds, shape (n_genes, 2): column 0 lo, column 1 hi, in GENE_NAMES order."""
         for c, b in self.bounds:

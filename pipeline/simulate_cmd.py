@@ -20,6 +20,7 @@ from pathlib import Path
 from twmr_core import GENE_NAMES, PUBLIC_COLUMNS, RobotParams, Scenario, simulate
 from twmr_core.params import CONTROLLERS, DEFAULT_GAINS, ControllerOptions
 from twmr_core.references import TRAJECTORIES
+from twmr_core.simulation import COLUMN_UNITS
 
 from .cli import UserError
 from .storage import provenance, write_table
@@ -122,6 +123,7 @@ def run(args) -> int:
     if args.out:
         cols = None if args.all_columns else PUBLIC_COLUMNS
         df = res.to_pandas() if cols is None else res.to_pandas(cols)
-        write_table(df, args.out, provenance(res.params, metrics=metrics))
+        units = {c: COLUMN_UNITS.get(c, "-") for c in df.columns}
+        write_table(df, args.out, provenance(res.params, metrics=metrics, units=units))
     print(json.dumps(metrics))
     return 0

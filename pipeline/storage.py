@@ -75,6 +75,30 @@ def _jsonable(obj):
     return obj
 
 
+def _fsync_dir(folder: Path) -> None:
+    """Make a rename in ``folder`` durable (POSIX); a no-op where folders cannot be opened."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def remove_stale_temporaries(folder: str | os.PathLike) -> int:
+    """Delete the temporary files that a killed :func:`atomic_path` left in ``folder``."""
+    n = 0
+    for tmp in Path(folder).glob(".*.tmp"):
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+            n += 1
+    return n
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike):
     """Yield a temporary path next to ``path``; rename it over ``path`` only on success."""
@@ -88,6 +112,7 @@ def atomic_path(path: str | os.PathLike):
         with open(tmp, "rb") as fh:
             os.fsync(fh.fileno())
         os.replace(tmp, path)
+        _fsync_dir(path.parent)
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
@@ -109,9 +134,3 @@ def read_meta(path: str | os.PathLike) -> dict:
     """The ``twmr`` metadata block of a Parquet file written by :func:`write_table`."""
     md = pq.read_schema(path).metadata or {}
     return json.loads(md[META_KEY]) if META_KEY in md else {}
-
-
-def write_bytes_atomic(data: bytes, path: str | os.PathLike) -> Path:
-    with atomic_path(path) as tmp:
-        Path(tmp).write_bytes(data)
-    return Path(path)

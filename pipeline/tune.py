@@ -47,7 +47,7 @@ from .cli import UserError
 from .config import Experiment, load_experiment
 from .ga import ExperimentFitness, GAResult, run_ga
 from .parallel import BACKENDS, BatchEvaluator
-from .storage import provenance, read_meta, write_table
+from .storage import provenance, read_meta, remove_stale_temporaries, write_table
 
 # Every gene column any controller can have, in one fixed order, so that the tables have the same
 # schema whatever the experiment's controllers (a gene a controller lacks is NaN).
@@ -227,6 +227,10 @@ def tune_experiment(exp: Experiment, out: str | Path = "results", *, n_jobs: int
 
     t0 = time.perf_counter()
     out_dir = Path(out) / exp.name
+    if out_dir.is_dir():
+        remove_stale_temporaries(out_dir)
+        if (out_dir / "checkpoints").is_dir():
+            remove_stale_temporaries(out_dir / "checkpoints")
     old_runs = out_dir / "runs.parquet"
     if old_runs.exists() and not force:
         old = read_meta(old_runs)

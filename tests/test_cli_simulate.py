@@ -39,6 +39,7 @@ def test_simulate_writes_parquet_and_prints_metrics(tmp_path, capsys):
     assert meta["config"]["controller"] == "afsmc"
     assert meta["config"]["gains"][5] == 48.12          # Table 5.2 by default
     assert meta["metrics"]["itae"] == pytest.approx(metrics["itae"])
+    assert meta["units"]["tau_r"] == "N m" and meta["units"]["theta"] == "rad"
 
 
 def test_simulate_smc_default_gains_and_saturation(tmp_path, capsys):
@@ -107,3 +108,13 @@ def test_degenerate_membership_and_huge_horizon_are_rejected():
         ControllerOptions(membership=mf)
     with pytest.raises(ValueError, match="steps is more than"):
         Scenario(T=1e7)
+
+
+def test_a_killed_writes_temporary_is_removed_and_never_read(tmp_path):
+    from pipeline.storage import remove_stale_temporaries, write_table
+
+    (tmp_path / ".runs.parquet.abc123.tmp").write_bytes(b"half a table")
+    write_table(pd.DataFrame({"a": [1.0]}), tmp_path / "runs.parquet", {"config": None})
+    assert remove_stale_temporaries(tmp_path) == 1
+    assert [p.name for p in tmp_path.iterdir()] == ["runs.parquet"]
+    assert pd.read_parquet(tmp_path / "runs.parquet")["a"].tolist() == [1.0]

@@ -15,8 +15,6 @@ import numpy as np
 # Columns of a sampled reference, shape (n + 1, N_REF).
 R_X, R_Y, R_TH, R_V, R_W, R_COS, R_SIN = 0, 1, 2, 3, 4, 5, 6
 N_REF = 7
-REF_COLUMNS = ("x_ref", "y_ref", "theta_ref", "v_ref", "omega_ref", "cos_theta_ref",
-               "sin_theta_ref")
 
 
 @dataclass(frozen=True)
