@@ -114,3 +114,20 @@ def test_helpers_jit_equal_py_func():
         assert sliding_surface(*args) == pytest.approx(sliding_surface.py_func(*args), rel=1e-14)
         a = rng.normal(scale=10)
         assert wrap_angle(a) == pytest.approx(wrap_angle.py_func(a), abs=1e-15)
+
+
+def test_afsmc_law_subtracts_the_fuzzy_compensation(check_run):
+    """v_c = v_eq - f_hat_1 - K1 sigma*_1 and omega_c = omega_eq - f_hat_2 - K2 sigma*_2 (4.31),
+    rebuilt from the logged errors, sigma* and beta-hat: with the sign of (4.36) this is what
+    makes the adaptation act against sigma*."""
+    log = check_run.to_pandas()
+    gains = check_run.params["gains"]
+    k = (gains[3], gains[4])
+    for row in log.iloc[::97].itertuples():
+        ss1, ss2, v_eq, w_eq, _ = sliding_surface(gains[0], gains[1], gains[2], row.x_e, row.y_e,
+                                                  row.e_theta, row.v_ref, row.omega_ref, 1e-6)
+        assert (ss1, ss2) == pytest.approx((row.sigma1, row.sigma2), rel=1e-12, abs=1e-15)
+        f1 = sum(getattr(row, f"beta1_{j + 1}") * p for j, p in enumerate(_phi(ss1, 0)))
+        f2 = sum(getattr(row, f"beta2_{j + 1}") * p for j, p in enumerate(_phi(ss2, 1)))
+        assert row.v_c == pytest.approx(v_eq - f1 - k[0] * ss1, rel=1e-12, abs=1e-12)
+        assert row.omega_c == pytest.approx(w_eq - f2 - k[1] * ss2, rel=1e-12, abs=1e-12)
