@@ -201,6 +201,10 @@ def load_experiment(path: Path) -> Experiment:
     if "finished" in runs:
         keep &= runs["finished"].astype(bool)
     left_out = runs.loc[~keep, "run_id"].tolist()
+    # runs the config asks for that the tables do not hold at all (a batch killed before them)
+    present = set(runs["run_id"])
+    left_out += [f"{c}-s{sd} (never run)" for c in config.get("controllers", [])
+                 for sd in config.get("seeds", []) if f"{c}-s{sd}" not in present]
     tables["runs"] = runs[keep].reset_index(drop=True)
     if tables["runs"].empty:
         raise UserError(f"the experiment {path.name!r} has no finished run yet "
@@ -1096,7 +1100,7 @@ def _intro(results: Path, experiments: list[Experiment], setup: Setup,
         lines.append(f"- experiment `{exp.name}`: {ctrls}; {exp.runs['seed'].nunique()} seeds; "
                      f"{plant_text(exp.setup)}; "
                      f"git commit {meta.get('git_commit') or 'unknown'}"
-                     + (f"; left out (unfinished): {', '.join(exp.left_out)}"
+                     + (f"; **left out (unfinished or missing): {', '.join(exp.left_out)}**"
                         if exp.left_out else ""))
     sc = setup.scenarios
     plant = "" if experiments else f"; plant: {plant_text(setup)}"

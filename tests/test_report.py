@@ -18,6 +18,7 @@ import pytest
 
 from pipeline import cli, report
 from pipeline.report import THESIS_REPORTED, fmt, md_table
+from pipeline.storage import read_meta, write_table
 from twmr_core import GENE_NAMES, THESIS_GAINS
 from twmr_core.metrics import metrics_from_series
 
@@ -288,3 +289,14 @@ def test_robustness_boxes_mark_an_all_diverged_group(tmp_path, monkeypatch):
     # boxes only for the ideal conditions (0, 1); 2 survivors of 6 are points, not a box
     assert sorted(boxed) == [0, 1]
     assert "all 6\ndiverged" in notes and "4\ndiv." in notes
+
+
+def test_runs_the_config_asks_for_but_never_ran_are_listed(built, tmp_path):
+    """A batch killed before its last runs: the report names what is missing."""
+    dst = tmp_path / "tiny"
+    shutil.copytree(built / "results" / "tiny", dst)
+    meta = read_meta(dst / "runs.parquet")
+    runs = pd.read_parquet(dst / "runs.parquet")
+    write_table(runs[runs["run_id"] != "smc-s2"], dst / "runs.parquet", meta)
+    exp = report.load_experiment(dst)
+    assert exp.left_out == ["smc-s2 (never run)"]
