@@ -498,6 +498,15 @@ def _options(v: _V, d: dict) -> ControllerOptions:
                 v.fail(f"{key} must be a 2 x 7 x 3 nested list of numbers (a, b, c), "
                        f"got shape {mf.shape}")
             vals[k] = mf
+        elif k == "beta0":
+            try:
+                b0 = np.array(x, dtype=float)
+            except (TypeError, ValueError):
+                v.fail(f"{key} must be a 2 x 7 nested list of numbers, got {x!r}")
+            if b0.shape != (2, 7) or not np.all(np.isfinite(b0)):
+                v.fail(f"{key} must be a 2 x 7 nested list of finite numbers (beta-hat(0) of "
+                       f"the rules of sigma*_1, then of sigma*_2), got shape {b0.shape}")
+            vals[k] = b0
         else:
             vals[k] = v.number(x, key)
     try:

@@ -312,3 +312,22 @@ def test_cold_and_cached_compiles_agree(tmp_path):
         outs.append(np.load(f))
     assert any((tmp_path / "cache").rglob("*.nbi")), "the first process wrote no cache"
     np.testing.assert_array_equal(outs[0], outs[1])
+
+
+def test_smc_linear_term_and_initial_consequents_are_parameters():
+    """SPEC: every default is a parameter; K of the SMC law and beta-hat(0) of AFSMC."""
+    b0 = np.linspace(-0.2, 0.2, 14).reshape(2, 7)
+    opts = ControllerOptions(beta0=b0, smc_k1=0.5, smc_k2=0.2)
+    for c in ("afsmc", "smc"):
+        g = np.array([DEFAULT_GAINS[c]])
+        fast_out = evaluate_batch(c, g, THESIS_SCENARIOS, options=opts, kernel="fast")
+        plain_out = evaluate_batch(c, g, THESIS_SCENARIOS, options=opts, kernel="plain")
+        assert_agree(fast_out, plain_out)
+        default = evaluate_batch(c, g, THESIS_SCENARIOS, kernel="plain")
+        assert not np.allclose(plain_out[..., IDX["itae"]], default[..., IDX["itae"]])
+    from twmr_core import simulate
+
+    log = simulate("afsmc", None, THESIS_SCENARIOS[0], options=opts).to_pandas()
+    first = log.iloc[0]
+    np.testing.assert_array_equal([first[f"beta1_{j}"] for j in range(1, 8)], b0[0])
+    np.testing.assert_array_equal([first[f"beta2_{j}"] for j in range(1, 8)], b0[1])

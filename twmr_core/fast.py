@@ -75,6 +75,7 @@ from .params import (
     C_ALPHA,
     C_AW_MODE,
     C_AW_TT,
+    C_BETA0,
     C_DELTA,
     C_DEN_EPS,
     C_GAMMA1,
@@ -82,6 +83,8 @@ from .params import (
     C_MAX_STATE,
     C_NFILT,
     C_PENALTY,
+    C_SMC_K1,
+    C_SMC_K2,
     P_D,
     P_I,
     P_L,
@@ -404,8 +407,10 @@ def _law_smc(mi, mo, gb, fz, cp, rs):
         mo[W_XE * B + i] = x_e
         mo[W_YE * B + i] = y_e
         mo[W_GUARD * B + i] = mi[W_GUARD * B + i] + gfire
-        mo[W_VC * B + i] = v_eq - gb[G_K1 * B + i] * _exp(alpha * abs(ss1)) * _sgn(ss1)
-        mo[W_WC * B + i] = w_eq - gb[G_K2 * B + i] * _exp(alpha * abs(ss2)) * _sgn(ss2)
+        mo[W_VC * B + i] = (v_eq - gb[G_K1 * B + i] * _exp(alpha * abs(ss1)) * _sgn(ss1)
+                            - cp[30] * ss1)
+        mo[W_WC * B + i] = (w_eq - gb[G_K2 * B + i] * _exp(alpha * abs(ss2)) * _sgn(ss2)
+                            - cp[31] * ss2)
     return nfix
 
 
@@ -657,7 +662,7 @@ def _rk4_lane(mi, mo, cp, ds, i):
     mo[W_DEAD * B + i] = 0.0 if ok else 1.0
 
 
-N_CP = 30
+N_CP = 46
 
 
 @njit(cache=True, nogil=True)
@@ -694,6 +699,10 @@ def _consts(copt, nom, pl, dt):
     cp[27] = 1.0 / pl[P_R]
     cp[28] = pl[P_L]
     cp[29] = copt[C_MAX_STATE]
+    cp[30] = copt[C_SMC_K1]
+    cp[31] = copt[C_SMC_K2]
+    for j in range(14):
+        cp[32 + j] = copt[C_BETA0 + j]
     return cp
 
 
@@ -773,6 +782,9 @@ def _run_block(ctrl, gb, nvalid, fz, cp, q0, n, ref, dist, penalty, out, redo):
         ma[W_PEAK * B + i] = -1.0
         ma[W_BAND * B + i] = max(SETTLE_FRACTION * -1.0, SETTLE_FLOOR)
         ma[W_LAST * B + i] = -1.0
+        for j in range(7):
+            ma[(W_B1 + j) * B + i] = cp[32 + j]
+            ma[(W_B2 + j) * B + i] = cp[39 + j]
         redo[i] = False
     has_dist = dist.shape[0] > 0
     n_alive = nvalid

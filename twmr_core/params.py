@@ -25,7 +25,9 @@ N_PLANT = 15
 # Controller options.
 C_ALPHA, C_GAMMA1, C_GAMMA2, C_DELTA, C_NFILT, C_DEN_EPS = 0, 1, 2, 3, 4, 5
 C_AW_MODE, C_AW_TT, C_PENALTY, C_MAX_STATE = 6, 7, 8, 9
-N_COPT = 10
+C_SMC_K1, C_SMC_K2 = 10, 11
+C_BETA0 = 12  # 14 entries: beta-hat(0) of sigma*_1 rules 1..7, then of sigma*_2
+N_COPT = 26
 
 # Controller codes.
 SMC, AFSMC, KANAYAMA = 0, 1, 2
@@ -155,6 +157,8 @@ class ControllerOptions:
     anti_windup : str — 'none', 'clamp' (conditional integration) or 'backcalc'
     aw_tt : float — back-calculation tracking time constant [s]
     penalty : float — ITAE given to a diverged run
+    smc_k1, smc_k2 : float — the linear term K sigma* of the SMC law [SI], 0 as in Appendix A4
+    beta0 : ndarray, shape (2, 7) — initial AFSMC consequents beta-hat(0) (zeros by default)
     max_state : float — a run whose |x|, |y|, |v|, |omega|, |v_c| or |omega_c| exceeds this (in
         SI units) is diverged
     membership : ndarray, shape (2, 7, 3) — Table 4.1 triangles (a, b, c) for sigma*_1, sigma*_2
@@ -170,11 +174,14 @@ class ControllerOptions:
     aw_tt: float = 0.05
     penalty: float = 1e12
     max_state: float = 1e6
+    smc_k1: float = 0.0
+    smc_k2: float = 0.0
+    beta0: np.ndarray = field(default_factory=lambda: np.zeros((2, 7)), compare=False)
     membership: np.ndarray = field(default_factory=lambda: TABLE_4_1.copy(), compare=False)
 
     def __post_init__(self):
         _check_finite(self, ("alpha", "gamma1", "gamma2", "delta", "n_filter", "den_eps",
-                             "aw_tt", "penalty", "max_state"),
+                             "aw_tt", "penalty", "max_state", "smc_k1", "smc_k2"),
                       positive=("delta", "n_filter", "den_eps", "aw_tt", "penalty", "max_state"),
                       nonneg=("gamma1", "gamma2"))
         if self.anti_windup not in ANTI_WINDUP:
@@ -198,6 +205,11 @@ class ControllerOptions:
                     raise ValueError(f"{where} = {mf[i, j].tolist()}: a triangle needs "
                                      "a < b < c")
         object.__setattr__(self, "membership", mf)
+        b0 = np.asarray(self.beta0, dtype=float)
+        if b0.shape != (2, 7) or not np.all(np.isfinite(b0)):
+            raise ValueError(f"ControllerOptions.beta0 must be 2 x 7 finite numbers, got shape "
+                             f"{b0.shape}")
+        object.__setattr__(self, "beta0", b0)
 
     def to_array(self) -> np.ndarray:
         a = np.zeros(N_COPT)
@@ -205,11 +217,14 @@ class ControllerOptions:
         a[C_DELTA], a[C_NFILT], a[C_DEN_EPS] = self.delta, self.n_filter, self.den_eps
         a[C_AW_MODE], a[C_AW_TT] = ANTI_WINDUP[self.anti_windup], self.aw_tt
         a[C_PENALTY], a[C_MAX_STATE] = self.penalty, self.max_state
+        a[C_SMC_K1], a[C_SMC_K2] = self.smc_k1, self.smc_k2
+        a[C_BETA0:C_BETA0 + 14] = self.beta0.ravel()
         return a
 
     def as_dict(self) -> dict:
         d = asdict(self)
         d["membership"] = np.asarray(self.membership).tolist()
+        d["beta0"] = np.asarray(self.beta0).tolist()
         return d
 
 

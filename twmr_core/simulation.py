@@ -56,6 +56,7 @@ from .params import (
     C_ALPHA,
     C_AW_MODE,
     C_AW_TT,
+    C_BETA0,
     C_DELTA,
     C_DEN_EPS,
     C_GAMMA1,
@@ -63,6 +64,8 @@ from .params import (
     C_MAX_STATE,
     C_NFILT,
     C_PENALTY,
+    C_SMC_K1,
+    C_SMC_K2,
     KANAYAMA,
     P_D,
     P_GEAR,
@@ -143,6 +146,10 @@ def _run(ctrl, g, copt, mf, nom, pl, q0, dt, n, ref, dist, noise, log, scratch, 
     k1, k2, k3, k4, tmp = (np.empty(N_STATE), np.empty(N_STATE), np.empty(N_STATE),
                            np.empty(N_STATE), np.empty(N_STATE))
     beta = np.zeros((2, 7))
+    for j in range(7):
+        beta[0, j] = copt[C_BETA0 + j]
+        beta[1, j] = copt[C_BETA0 + 7 + j]
+    smc_k1, smc_k2 = copt[C_SMC_K1], copt[C_SMC_K2]
     phi1 = np.zeros(7)
     phi2 = np.zeros(7)
 
@@ -208,9 +215,9 @@ def _run(ctrl, g, copt, mf, nom, pl, q0, dt, n, ref, dist, noise, log, scratch, 
                     beta[1, j] += dt * gam2 * ss2 * phi2[j]
                 v_c = v_eq - f1 - k1g * ss1
                 w_c = w_eq - f2 - k2g * ss2
-            else:  # SMC, exponential reaching law (Appendix A4), K = 0
-                v_c = v_eq - k1g * math.exp(alpha * abs(ss1)) * sign(ss1)
-                w_c = w_eq - k2g * math.exp(alpha * abs(ss2)) * sign(ss2)
+            else:  # SMC, exponential reaching law (Appendix A4), K = 0 by default
+                v_c = v_eq - k1g * math.exp(alpha * abs(ss1)) * sign(ss1) - smc_k1 * ss1
+                w_c = w_eq - k2g * math.exp(alpha * abs(ss2)) * sign(ss2) - smc_k2 * ss2
 
         # 3. NPID on the velocity errors, filtered derivative N s / (s + N)
         ev = v_c - vm
