@@ -20,10 +20,13 @@ How it is fast
 - Divisions by quantities that are constant over a run become multiplications by a reciprocal.
 - No allocation, Python object or exception in the step loop (``error_model="numpy"``); all
   kernels are ``nogil`` so that threads can split a population.
-- No fast-math flags at all. FMA contraction (``fastmath={"contract"}``) was about 15 % faster,
-  but LLVM contracted differently in a process that compiled the kernel than in one that loaded
-  it from Numba's cache, so the first run on a fresh machine gave other GA results than every
-  later one. ``tests/test_fast.py::test_cold_and_cached_compiles_agree`` guards this.
+- ``fastmath={"contract"}`` only (LLVM may fuse a multiply and an add into one FMA; no
+  reassociation, NaN and inf keep their IEEE meaning), except in ``_control``: with contraction
+  there, LLVM fused differently in a process that compiled the kernel than in one that loaded it
+  from Numba's cache, so the first run on a fresh machine gave other GA results than every later
+  one. Bisecting the flag over every kernel found ``_control`` alone; contraction elsewhere is
+  reproducible and gives about 9 % (all of it would give 15 %).
+  ``tests/test_fast.py::test_cold_and_cached_compiles_agree`` guards this.
 
 Each step is three SIMD loops over the block: the kinematic law (one loop per controller); NPID,
 computed torque, limits and metrics; RK4. A lane whose RK4 stage rotation |h k_omega| exceeds
@@ -99,7 +102,10 @@ from .references import R_COS, R_SIN, R_TH, R_V, R_W, R_X, R_Y
 from .simulation import N_LOG, _run
 
 TWO_PI = 2.0 * math.pi
-_FM = False  # no fast-math at all: FMA contraction compiled differently fresh and from the cache
+_FM = {"contract"}  # FMA contraction only: no reassociation, IEEE NaN and inf kept
+# ... but not in _control: there (and only there, bisected over every kernel) LLVM contracted
+# differently in a process that compiled the kernel than in one that loaded it from the cache
+_FM_CONTROL = False
 INV_TWO_PI = 1.0 / TWO_PI
 
 BLOCK = 32  # individuals per SIMD block (a multiple of the vector width)
@@ -440,7 +446,7 @@ def _law_kanayama(mi, mo, gb, fz, cp, rs):
     return nfix
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM_CONTROL)
 def _control(mi, mo, gb, cp, k, t):
     """SPEC §7 steps 3-5 for every lane: NPID, computed torque, limits, metrics.
 
