@@ -99,7 +99,7 @@ from .params import (
     SMC,
 )
 from .references import R_COS, R_SIN, R_TH, R_V, R_W, R_X, R_Y
-from .simulation import N_LOG, _run
+from .simulation import N_LOG, _run, split_over_threads
 
 TWO_PI = 2.0 * math.pi
 _FM = {"contract"}  # FMA contraction only: no reassociation, IEEE NaN and inf kept
@@ -942,15 +942,5 @@ def run_batch(code: int, gains: np.ndarray, copt: np.ndarray, membership: np.nda
     args = (code, np.ascontiguousarray(gains, dtype=float), copt, membership, nom, packed.plants,
             packed.q0s, packed.dts, packed.ns, packed.refs, packed.dists, out)
     n_items = n_work_items(gains.shape[0], packed.n_scenarios)
-    n_threads = max(1, min(int(n_threads), n_items))
-    if n_threads == 1:
-        return int(_fast_batch(*args, 0, n_items))
-    edges = np.linspace(0, n_items, n_threads + 1).round().astype(int)
-    if executor is None:
-        from concurrent.futures import ThreadPoolExecutor
-
-        with ThreadPoolExecutor(n_threads) as pool:
-            return run_batch(code, gains, copt, membership, nom, packed, out, n_threads, pool)
-    futures = [executor.submit(_fast_batch, *args, int(lo), int(hi))
-               for lo, hi in zip(edges[:-1], edges[1:], strict=True)]
-    return sum(int(f.result()) for f in futures)
+    return sum(int(r) for r in split_over_threads(lambda lo, hi: _fast_batch(*args, lo, hi),
+                                                  n_items, n_threads, executor))

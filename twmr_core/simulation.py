@@ -635,6 +635,26 @@ def pack_scenarios(scenarios: Sequence[Scenario], nominal: RobotParams | None = 
     return PackedScenarios(plants, q0s, dts, ns, refs, dists, noises)
 
 
+def split_over_threads(task, n_items: int, n_threads: int = 1, executor=None) -> list:
+    """Run ``task(lo, hi)`` over contiguous pieces of ``range(n_items)`` on up to ``n_threads``
+    threads (the kernels release the GIL) and return the results in order.
+
+    ``executor`` is a thread pool to reuse; by default one is made for the call. With one
+    thread the task runs in the calling thread.
+    """
+    n_threads = max(1, min(int(n_threads), n_items))
+    if n_threads == 1:
+        return [task(0, n_items)]
+    edges = np.linspace(0, n_items, n_threads + 1).round().astype(int)
+    pieces = [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True)]
+    if executor is None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(n_threads) as pool:
+            return [f.result() for f in [pool.submit(task, a, b) for a, b in pieces]]
+    return [f.result() for f in [executor.submit(task, a, b) for a, b in pieces]]
+
+
 def evaluate_batch(controller: str, gains, scenarios: Sequence[Scenario] | PackedScenarios,
                    nominal: RobotParams | None = None,
                    options: ControllerOptions | None = None, kernel: str = "auto",
@@ -684,19 +704,6 @@ def evaluate_batch(controller: str, gains, scenarios: Sequence[Scenario] | Packe
                              "noise or a degenerate membership triangle; use 'auto' or 'plain'")
     args = (options.to_array(), options.membership, nominal.to_array(), packed.plants,
             packed.q0s, packed.dts, packed.ns, packed.refs, packed.dists, packed.noises)
-    n_threads = max(1, min(int(n_threads), g.shape[0]))
-    if n_threads == 1:
-        _batch(code, g, *args, out)
-        return out
-    edges = np.linspace(0, g.shape[0], n_threads + 1).round().astype(int)
-    if executor is None:
-        from concurrent.futures import ThreadPoolExecutor
-
-        with ThreadPoolExecutor(n_threads) as pool:
-            return evaluate_batch(controller, gains, packed, nominal, options, "plain",
-                                  n_threads, pool)
-    futures = [executor.submit(_batch, code, g[a:b], *args, out[a:b])
-               for a, b in zip(edges[:-1], edges[1:], strict=True)]
-    for f in futures:
-        f.result()
+    split_over_threads(lambda a, b: _batch(code, g[a:b], *args, out[a:b]), g.shape[0],
+                       n_threads, executor)
     return out
