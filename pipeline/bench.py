@@ -421,7 +421,7 @@ def _memory_section(tab, quick):
 
 
 def run(args) -> int:
-    from pipeline.cli import UserError
+    from pipeline.errors import UserError
     from pipeline.parallel import BatchEvaluator
     from pipeline.storage import provenance, write_table
     from twmr_core import fast

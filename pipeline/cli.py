@@ -12,6 +12,8 @@ import argparse
 import importlib
 import sys
 
+from .errors import UserError
+
 COMMANDS = {
     "simulate": ("pipeline.simulate_cmd", "run one closed-loop simulation, write its time series"),
     "tune": ("pipeline.tune", "tune controller gains with the GA over an experiment file"),
@@ -19,10 +21,6 @@ COMMANDS = {
     "robustness": ("pipeline.robustness", "Monte Carlo robustness of tuned gains"),
     "bench": ("pipeline.bench", "performance benchmark of the simulator and the GA"),
 }
-
-
-class UserError(Exception):
-    """A problem with the user's input: printed as one line, exit status 2."""
 
 
 class _Parser(argparse.ArgumentParser):

@@ -45,7 +45,7 @@ from twmr_core import (
 from twmr_core.metrics import METRIC_UNITS
 
 from . import figures
-from .cli import UserError
+from .errors import UserError
 from .storage import read_meta
 
 DEFAULT_CONFIG = "experiments/thesis.toml"

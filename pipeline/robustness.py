@@ -44,8 +44,8 @@ import pandas as pd
 
 from twmr_core import GENE_NAMES, METRIC_NAMES, evaluate_batch, pack_scenarios
 
-from .cli import UserError
 from .config import ConfigError, Experiment, experiment_from_dict, tomllib
+from .errors import UserError
 from .storage import provenance, read_meta, write_table
 from .uncertainty import draw_plants, scenarios_for_draw
 

@@ -22,7 +22,7 @@ from twmr_core.params import CONTROLLERS, DEFAULT_GAINS, ControllerOptions
 from twmr_core.references import TRAJECTORIES
 from twmr_core.simulation import COLUMN_UNITS
 
-from .cli import UserError
+from .errors import UserError
 from .storage import provenance, write_table
 
 

@@ -43,8 +43,8 @@ from twmr_core import PUBLIC_COLUMNS, pack_scenarios, simulate
 from twmr_core.metrics import METRIC_NAMES
 from twmr_core.params import DEFAULT_GAINS, GENE_NAMES
 
-from .cli import UserError
 from .config import Experiment, load_experiment
+from .errors import UserError
 from .ga import ExperimentFitness, GAResult, run_ga
 from .parallel import BACKENDS, BatchEvaluator
 from .storage import provenance, read_meta, remove_stale_temporaries, write_table

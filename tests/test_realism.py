@@ -465,7 +465,7 @@ def test_robustness_stress_file_replaces_the_uncertainty(tmp_path):
     assert s.uncertainty.m == (1.5, 1.6) and s.disturbance.kind == "step"
     assert s.scenarios == exp.scenarios and s.controllers == exp.controllers
     f.write_text("[ga]\npopulation = 3\n")
-    from pipeline.cli import UserError
+    from pipeline.errors import UserError
 
     with pytest.raises(UserError, match="unknown key ga"):
         apply_stress(exp, f)
