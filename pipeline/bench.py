@@ -255,7 +255,8 @@ def _population_section(tab, packed, nominal, options, repeats):
 def _ga_section(tab, exp, evaluators, quick):
     """GA runs per evaluator (the fastest of three, as everywhere in this bench: the machine is
     shared), and `make tune`."""
-    from pipeline.ga import ExperimentFitness, run_ga
+    from pipeline.study.algorithms.ga import run as run_ga
+    from pipeline.study.objective import ExperimentFitness
 
     controller, seed = exp.controllers[0], exp.seeds[0]
     walls = {}
@@ -424,6 +425,7 @@ def run(args) -> int:
     from pipeline.errors import UserError
     from pipeline.parallel import BatchEvaluator
     from pipeline.storage import provenance, write_table
+    from pipeline.study.objective import fitness_scenarios
     from twmr_core import fast
     from twmr_core.simulation import THESIS_SCENARIOS, Scenario, pack_scenarios
 
@@ -432,7 +434,7 @@ def run(args) -> int:
     out = Path(args.out)
     exp = _experiment(args.config)
     nominal, options = exp.nominal, exp.options
-    packed = pack_scenarios(exp.fitness_scenarios(), nominal)
+    packed = pack_scenarios(fitness_scenarios(exp), nominal)
     if not fast.supports(packed.plants, packed.noises, options.membership):
         raise UserError(f"{args.config}: the fast kernel does not cover this experiment (DC "
                         "motor or measurement noise); the benchmark measures it")
@@ -463,7 +465,7 @@ def run(args) -> int:
 
     def scenarios_fn(T):
         return [Scenario(s.trajectory, s.q0, T=T, dt=s.dt, plant=s.plant) for s in
-                exp.fitness_scenarios()]
+                fitness_scenarios(exp)]
 
     step("scaling", _scaling_section, tab, scenarios_fn, nominal, options, args.quick)
     step("compile", _compile_section, tab)

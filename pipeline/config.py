@@ -1,7 +1,11 @@
 """Experiment files: TOML in, one frozen, fully validated :class:`Experiment` out.
 
-An experiment is validated once, here, at the edge. Every later stage (the GA, the tables, the
-robustness study) takes the :class:`Experiment` and trusts it. A bad file raises
+This module is the schema and its validation only: it holds no fitness logic and imports no
+other module of ``pipeline`` but the names of the algorithm registry. What an experiment's
+scenarios, draws and aggregation compute lives in :mod:`pipeline.study.objective`.
+
+An experiment is validated once, here, at the edge. Every later stage (the algorithms, the
+tables, the robustness study) takes the :class:`Experiment` and trusts it. A bad file raises
 :class:`ConfigError` (a ``ValueError``) whose one-line message names the file and the key::
 
     experiments/x.toml: ga.population must be an integer >= 2, got 1
@@ -27,11 +31,11 @@ try:  # Python >= 3.11
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-from twmr_core.disturbances import make_disturbance, measurement_noise
-from twmr_core.metrics import M_DIVERGED, METRIC_NAMES
 from twmr_core.params import CONTROLLERS, GENE_NAMES, ControllerOptions, RobotParams
 from twmr_core.references import TRAJECTORIES
-from twmr_core.simulation import Scenario
+from twmr_core.simulation import THESIS_SCENARIOS, Scenario
+
+from .study.algorithms import ALGORITHMS
 
 
 class ConfigError(ValueError):
@@ -42,16 +46,7 @@ class ConfigError(ValueError):
 # Defaults
 # --------------------------------------------------------------------------------------------
 
-# The thesis's four cases (SPEC §9).
-DEFAULT_SCENARIOS = (
-    ("line", (0.0, 0.0, 0.0)),
-    ("line", (2.0, 1.0, math.pi / 2)),
-    ("eight", (0.0, 0.0, 0.0)),
-    ("eight", (1.0, 2.0, math.pi / 2)),
-)
-
-
-def _default_bounds(controller: str) -> dict:
+def default_bounds(controller: str) -> dict:
     """SPEC §9 bounds: lambda in [0.01, 10], K|Q in [0, 10], Kp in [0, 100], Ki and Kd in [0, 10].
 
     Kanayama's kx [1/s], ky [1/m^2] and ktheta [1/m] have no thesis bounds; [0, 10] holds the
@@ -110,10 +105,12 @@ class ScenarioSpec:
 
 @dataclass(frozen=True)
 class GASettings:
-    """``[ga]``: the genetic algorithm (see :mod:`pipeline.ga`).
+    """``[ga]``: the optimiser (see :mod:`pipeline.study.algorithms`) and its settings.
 
     Attributes
     ----------
+    algorithm : str — a name of :data:`pipeline.study.algorithms.ALGORITHMS` ('ga': the
+        thesis's genetic algorithm, :mod:`pipeline.study.algorithms.ga`)
     population : int — individuals per generation (>= 2)
     generations : int — generations after the initial one (>= 1)
     selection : str — 'tournament' (of ``tournsize`` individuals)
@@ -137,6 +134,7 @@ class GASettings:
     mutation probability of 1, a tournament of 2 or blend + Gaussian operators were no better.
     """
 
+    algorithm: str = "ga"
     population: int = 30
     generations: int = 30
     selection: str = "tournament"
@@ -153,7 +151,14 @@ class GASettings:
     elite: int = 2
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        """The canonical form. ``algorithm`` is left out when it is the default 'ga': the
+        canonical dict is hashed into every result's config_hash and run_key, and the
+        thesis's GA results (made before the key existed) must keep their hashes and tables
+        bit for bit; any other algorithm is part of the config and of its hash."""
+        d = asdict(self)
+        if d["algorithm"] == "ga":
+            del d["algorithm"]
+        return d
 
 
 @dataclass(frozen=True)
@@ -330,70 +335,6 @@ class Experiment:
                 return np.array([[lo, hi] for _, lo, hi in b], dtype=float)
         raise KeyError(controller)
 
-    # -- scenarios and fitness ------------------------------------------------------------
-
-    def base_scenarios(self) -> list:
-        """The scenario set on the configured plant, without disturbance or noise."""
-        return [s.build(plant=self.plant) for s in self.scenarios]
-
-    def nominal_scenarios(self) -> list:
-        """The scenario set on the configured plant with the configured disturbance and noise.
-
-        Random signals (a 'random' disturbance, measurement noise) come from
-        ``numpy.random.default_rng(fitness.draw_seed)``, scenario by scenario in order, so they
-        are the same for every individual, generation and GA seed.
-        """
-        rng = np.random.default_rng(self.fitness.draw_seed)
-        spec = self.disturbance.as_dict()
-        out = []
-        for s in self.scenarios:
-            dist = make_disturbance(spec, s.n, s.dt, rng)
-            noise = measurement_noise(s.n, rng, self.noise.std) if self.noise.active else None
-            out.append(s.build(plant=self.plant, disturbance=dist, noise=noise))
-        return out
-
-    def fitness_scenarios(self) -> list:
-        """The scenarios one fitness value is computed on.
-
-        ``robust = 'none'``: :meth:`nominal_scenarios` (len = n_scenarios). Otherwise the
-        ``draws`` perturbed copies of :func:`pipeline.uncertainty.draw_scenarios`, draw-major
-        (entry k * n_scenarios + s is draw k of base scenario s), drawn from
-        ``default_rng(fitness.draw_seed)``: fixed draws, identical for every individual.
-        """
-        if self.fitness.robust == "none":
-            return self.nominal_scenarios()
-        from .uncertainty import draw_scenarios
-
-        rng = np.random.default_rng(self.fitness.draw_seed)
-        return draw_scenarios(self, self.base_scenarios(), rng, self.fitness.draws)
-
-    def aggregate(self, metrics: np.ndarray) -> np.ndarray:
-        """Fitness of each individual from the metrics of :meth:`fitness_scenarios`.
-
-        Parameters
-        ----------
-        metrics : ndarray, shape (n_ind, n_fitness_scenarios, N_METRICS) — evaluate_batch output
-
-        Returns
-        -------
-        ndarray, shape (n_ind,) — weighted sum over the base scenarios of the fitness metric
-        (a diverged run counts as ``controller.penalty``), then the mean or the worst over the
-        draws when ``robust`` is 'mean' or 'worst'.
-        """
-        metrics = np.asarray(metrics, dtype=float)
-        n_base = len(self.scenarios)
-        n_draws = 1 if self.fitness.robust == "none" else self.fitness.draws
-        if metrics.ndim != 3 or metrics.shape[1] != n_base * n_draws:
-            raise ValueError(f"metrics must have shape (n_ind, {n_base * n_draws}, n_metrics), "
-                             f"got {metrics.shape}")
-        val = metrics[..., METRIC_NAMES.index(self.fitness.metric)]
-        bad = (metrics[..., M_DIVERGED] != 0) | ~np.isfinite(val)
-        val = np.where(bad, self.options.penalty, val)
-        per_draw = val.reshape(val.shape[0], n_draws, n_base) @ np.asarray(self.fitness.weights)
-        if self.fitness.robust == "worst":
-            return per_draw.max(axis=1)
-        return per_draw.mean(axis=1)
-
 
 # --------------------------------------------------------------------------------------------
 # Validation
@@ -517,7 +458,7 @@ def _options(v: _V, d: dict) -> ControllerOptions:
 
 def _scenarios(v: _V, raw) -> tuple:
     if raw is None:
-        raw = [{"trajectory": t, "q0": list(q)} for t, q in DEFAULT_SCENARIOS]
+        raw = [{"trajectory": s.trajectory, "q0": list(s.q0)} for s in THESIS_SCENARIOS]
     if not isinstance(raw, list) or not raw:
         v.fail(f"scenarios must be a non-empty list of tables ([[scenarios]]), got {raw!r}")
     out, names = [], set()
@@ -545,7 +486,7 @@ def _bounds(v: _V, raw) -> tuple:
     raw = v.table(raw, "bounds", tuple(CONTROLLERS))
     out = []
     for c in CONTROLLERS:
-        b = _default_bounds(c)
+        b = default_bounds(c)
         given = v.table(raw.get(c), f"bounds.{c}", GENE_NAMES[c])
         for g, pair in given.items():
             b[g] = v.pair(pair, f"bounds.{c}.{g}")
@@ -568,6 +509,7 @@ def _ga(v: _V, raw) -> GASettings:
         v.fail(f"ga.elite must be smaller than ga.population = {pop}, got {elite}")
     tsize = v.integer(get("tournsize"), "ga.tournsize", lo=1)
     return GASettings(
+        algorithm=v.string(get("algorithm"), "ga.algorithm", tuple(ALGORITHMS)),
         population=pop,
         generations=v.integer(get("generations"), "ga.generations", lo=1),
         selection=v.string(get("selection"), "ga.selection", SELECTIONS),

@@ -1,4 +1,4 @@
-"""Parallel evaluation of a generation: one batch, split across workers with joblib.
+"""Parallel evaluation of a generation: one batch, split across threads, processes or a cluster.
 
 The GA hands a whole generation (a gene matrix) to :class:`BatchEvaluator`, which evaluates it
 on one of three backends:
@@ -8,24 +8,29 @@ on one of three backends:
   (scenario, block of 32 individuals) work items, or the plain kernel's rows. This is the
   fastest on one machine (``make bench``: a 30-individual generation in about half the time of
   two loky processes, which must split rows and pay for pickling);
-- ``loky``: worker processes (joblib), reused across generations; the rows are split into
-  ``n_jobs`` contiguous chunks, each evaluated by :func:`evaluate_chunk` (a top-level, picklable
-  function around ``twmr_core.evaluate_batch``);
-- ``dask``: the same chunks through joblib's Dask backend on a running ``dask.distributed``
-  scheduler (``scheduler`` is its address, e.g. ``tcp://10.0.0.5:8786``), to scale out.
+- ``loky``: worker processes (joblib's reusable loky executor), reused across generations; the
+  rows are split into ``n_jobs`` contiguous chunks, each evaluated by :func:`evaluate_rows` (a
+  top-level, picklable function around ``twmr_core.evaluate_batch``);
+- ``dask``: the same chunks submitted to a running ``dask.distributed`` scheduler
+  (``scheduler`` is its address, e.g. ``tcp://10.0.0.5:8786``), to scale out.
+
+Every backend splits with the one splitter of the kernels, ``twmr_core``'s
+``split_over_threads``, given the backend's executor.
 
 Each row's result depends only on that row, so every backend and every ``n_jobs`` gives the
-same numbers, bit for bit. ``n_jobs = 1`` evaluates in this process without joblib.
+same numbers, bit for bit. ``n_jobs = 1`` evaluates in this process.
 """
 
 from __future__ import annotations
 
+from functools import partial
+
 import numpy as np
 
 from twmr_core import ControllerOptions, RobotParams, evaluate_batch
-from twmr_core.simulation import PackedScenarios
+from twmr_core.simulation import PackedScenarios, split_over_threads
 
-BACKENDS = ("threading", "loky", "dask")
+from .backends import check_execution
 
 
 def evaluate_chunk(controller: str, genes: np.ndarray, packed: PackedScenarios,
@@ -47,11 +52,22 @@ def evaluate_chunk(controller: str, genes: np.ndarray, packed: PackedScenarios,
     return evaluate_batch(controller, genes, packed, nominal, options)
 
 
-def split_rows(n: int, parts: int) -> list:
-    """Contiguous index ranges (start, stop) that cover 0 .. n - 1 in at most ``parts`` pieces."""
-    parts = max(1, min(parts, n))
-    edges = np.linspace(0, n, parts + 1).round().astype(int)
-    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
+def evaluate_rows(controller: str, genes: np.ndarray, packed: PackedScenarios,
+                  nominal: RobotParams, options: ControllerOptions, lo: int, hi: int
+                  ) -> np.ndarray:
+    """:func:`evaluate_chunk` of rows ``lo .. hi - 1`` of ``genes`` (a task of the splitter)."""
+    return evaluate_chunk(controller, genes[lo:hi], packed, nominal, options)
+
+
+class _DaskExecutor:
+    """``submit`` of a dask.distributed client, each task a fresh one (``pure=False``: no
+    hashing of the arguments; the results are deterministic anyway)."""
+
+    def __init__(self, client):
+        self.client = client
+
+    def submit(self, fn, *args):
+        return self.client.submit(fn, *args, pure=False)
 
 
 class BatchEvaluator:
@@ -74,19 +90,12 @@ class BatchEvaluator:
     def __init__(self, controller: str, packed: PackedScenarios, nominal: RobotParams,
                  options: ControllerOptions, n_jobs: int = 2, backend: str = "threading",
                  scheduler: str | None = None):
-        if backend not in BACKENDS:
-            raise ValueError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
-        if not isinstance(n_jobs, int) or n_jobs < 1:
-            raise ValueError(f"n_jobs must be an integer >= 1, got {n_jobs!r}")
-        if backend == "dask" and not scheduler:
-            raise ValueError("backend 'dask' needs a scheduler address (--scheduler ADDRESS)")
+        check_execution(n_jobs, backend, scheduler)
         self.controller, self.packed = controller, packed
         self.nominal, self.options = nominal, options
         self.n_jobs, self.backend, self.scheduler = n_jobs, backend, scheduler
-        self._parallel = None
+        self._executor = None
         self._client = None
-        self._config = None
-        self._pool = None
 
     def __enter__(self) -> BatchEvaluator:
         self.open()
@@ -96,17 +105,19 @@ class BatchEvaluator:
         self.close()
 
     def open(self):
-        if (self._parallel is not None or self._pool is not None
-                or (self.n_jobs == 1 and self.backend != "dask")):
+        if self._executor is not None or (self.n_jobs == 1 and self.backend != "dask"):
             return
         if self.backend == "threading":
             from concurrent.futures import ThreadPoolExecutor
 
-            self._pool = ThreadPoolExecutor(self.n_jobs, thread_name_prefix="twmr-eval")
-            return
-        import joblib
+            self._executor = ThreadPoolExecutor(self.n_jobs, thread_name_prefix="twmr-eval")
+        elif self.backend == "loky":
+            from joblib.externals.loky import get_reusable_executor
 
-        if self.backend == "dask":
+            # joblib's own process pool, kept alive across calls and runs (never shut down
+            # here, as joblib does not either).
+            self._executor = get_reusable_executor(max_workers=self.n_jobs)
+        else:
             from dask.distributed import Client
 
             try:
@@ -114,26 +125,12 @@ class BatchEvaluator:
             except OSError as exc:
                 raise ValueError(f"cannot reach the Dask scheduler at {self.scheduler}: "
                                  f"{exc}") from None
-            # joblib's dask backend uses the client it is given; scatter nothing (the packed
-            # scenarios travel with each task, a few MB at most).
-            self._config = joblib.parallel_config(backend="dask", client=self._client,
-                                                  scatter=None)
-            self._config.__enter__()
-            self._parallel = joblib.Parallel(n_jobs=self.n_jobs)
-        else:
-            self._parallel = joblib.Parallel(n_jobs=self.n_jobs, backend=self.backend)
-        self._parallel.__enter__()
+            self._executor = _DaskExecutor(self._client)
 
     def close(self):
-        if self._pool is not None:
-            self._pool.shutdown(wait=True)
-            self._pool = None
-        if self._parallel is not None:
-            self._parallel.__exit__(None, None, None)
-            self._parallel = None
-        if self._config is not None:
-            self._config.__exit__(None, None, None)
-            self._config = None
+        if self.backend == "threading" and self._executor is not None:
+            self._executor.shutdown(wait=True)
+        self._executor = None
         if self._client is not None:
             self._client.close()
             self._client = None
@@ -147,17 +144,13 @@ class BatchEvaluator:
         """
         genes = np.ascontiguousarray(np.atleast_2d(np.asarray(genes, dtype=float)))
         args = (self.packed, self.nominal, self.options)
-        if self._parallel is None and self._pool is None:
-            if self.n_jobs > 1 or self.backend == "dask":
-                self.open()
-            else:
-                return evaluate_chunk(self.controller, genes, *args)
-        if self._pool is not None:
+        self.open()
+        if self.backend == "threading":
+            # the fast kernel's (scenario, block) items are split, not the rows
             return evaluate_batch(self.controller, genes, *args, n_threads=self.n_jobs,
-                                  executor=self._pool)
-        from joblib import delayed
-
-        chunks = split_rows(genes.shape[0], self.n_jobs)
-        parts = self._parallel(delayed(evaluate_chunk)(self.controller, genes[a:b], *args)
-                               for a, b in chunks)
+                                  executor=self._executor)
+        task = partial(evaluate_rows, self.controller, genes, *args)
+        if genes.shape[0] == 0:
+            return task(0, 0)
+        parts = split_over_threads(task, genes.shape[0], self.n_jobs, self._executor)
         return np.concatenate(parts, axis=0)

@@ -47,6 +47,7 @@ from twmr_core.metrics import METRIC_UNITS
 from . import figures
 from .errors import UserError
 from .storage import read_meta
+from .study.objective import aggregate, fitness_scenarios, nominal_scenarios
 
 DEFAULT_CONFIG = "experiments/thesis.toml"
 CONTROLLER_ORDER = ("afsmc", "smc", "kanayama")  # the order of every per-controller listing
@@ -138,7 +139,7 @@ class Setup:
 
         exp = experiment_from_dict(dict(config or {"name": "thesis"}), source)
         bounds = {c: {g: (lo, hi) for g, lo, hi in b} for c, b in exp.bounds}
-        return cls(exp, tuple(exp.nominal_scenarios()), exp.nominal, exp.options, bounds)
+        return cls(exp, tuple(nominal_scenarios(exp)), exp.nominal, exp.options, bounds)
 
     @property
     def plant(self) -> RobotParams:
@@ -146,9 +147,9 @@ class Setup:
 
     def fitness(self, controller: str, gains) -> float:
         """The GA's fitness of one gain vector (the experiment's metric, weights, penalty)."""
-        met = evaluate_batch(controller, np.atleast_2d(gains), self.config.fitness_scenarios(),
+        met = evaluate_batch(controller, np.atleast_2d(gains), fitness_scenarios(self.config),
                              self.nominal, self.options)
-        return float(self.config.aggregate(met)[0])
+        return float(aggregate(self.config, met)[0])
 
 
 @dataclass

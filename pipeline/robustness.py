@@ -1,34 +1,8 @@
-"""Monte Carlo robustness of tuned gains: every run's best gains on perturbed robots.
+"""Monte Carlo robustness of tuned gains: every run's best gains on perturbed robots (the
+library behind ``twmr robustness``; the study is described in :mod:`pipeline.cli.robustness`).
 
-Reads <results>/runs.parquet (one row per GA run: run_id, controller, seed and the best genes,
-named as twmr_core.GENE_NAMES) and the experiment config stored in its metadata, draws --draws
-perturbed robots from the experiment's [uncertainty] (m, I, r, L factors, d [m], disturbance
-scale) with numpy.random.default_rng(--seed), and evaluates every run on every base scenario of
-every draw under four conditions:
-
-  saturation = false  ideal torque source (no saturation, no motor model)
-  saturation = true   |tau| <= tau_max of the experiment's plant (and its motor model, if on)
-  disturbed  = false  parametric uncertainty only
-  disturbed  = true   plus the experiment's [disturbance] and [noise]; when the experiment
-                      declares no disturbance, a band-limited random torque with
-                      std (30 N, 10 N m) and a 2 Hz corner (about a tenth of what the saturated
-                      wheels can give), scaled by the draw's disturbance factor
-
-The four conditions of a draw share its plant, and the two disturbed ones share its signals, so
-every comparison is paired. --stress FILE (a TOML file with any of [uncertainty], [disturbance]
-and [noise]) replaces those sections of the experiment.
-
-Writes <results>/robustness.parquet atomically: one row per run x condition x draw x scenario
-with the SPEC §8 metrics, the draw's plant (m [kg], I [kg m^2], d [m], r [m], L [m]), the run's
-nominal fitness (recomputed on the experiment's fitness scenarios), is_best (the run of lowest
-nominal fitness for its controller) and success = (final_e_pos < --success-tol and not
-diverged). The same seed gives the same table, for any --n-jobs and backend.
-
-The default seed is the experiment's fitness.draw_seed + 1, so a robust-fitness GA is never
-scored on its own training draws.
-
-example:
-  twmr robustness --results results/thesis --draws 200 --n-jobs 2
+:func:`run_study` reads a results folder, runs :func:`study` and writes robustness.parquet;
+:func:`summarize` condenses the table per controller and condition.
 """
 
 from __future__ import annotations
@@ -44,42 +18,22 @@ import pandas as pd
 
 from twmr_core import GENE_NAMES, METRIC_NAMES, evaluate_batch, pack_scenarios
 
+from .backends import STUDY_BACKENDS
 from .config import ConfigError, Experiment, experiment_from_dict, tomllib
 from .errors import UserError
 from .storage import provenance, read_meta, write_table
+from .study.objective import aggregate, base_scenarios, fitness_scenarios
+from .tables import DRAW_FIELDS, ROBUSTNESS_COLUMNS, run_id
 from .uncertainty import draw_plants, scenarios_for_draw
 
 RUNS_FILE = "runs.parquet"
 OUT_FILE = "robustness.parquet"
-BACKENDS = ("threading", "loky")
 # Used for the disturbed condition when the experiment declares no disturbance: a band-limited
 # random torque, about a tenth of the saturated actuators' 2 tau_max / r = 303 N and
 # 2 L tau_max / r = 100 N m.
 STUDY_DISTURBANCE = {"kind": "random", "std": [30.0, 10.0], "cutoff": 2.0}
 SUCCESS_TOL = 0.05  # [m]
 CHUNK_DRAWS = 8     # draws per task: about 1 s of kernel time per controller with 5 runs
-DRAW_FIELDS = ("m", "I", "d", "r", "L", "disturbance_scale")
-
-
-def add_arguments(p):
-    p.add_argument("--results", required=True, metavar="DIR",
-                   help="an experiment's results folder (with runs.parquet)")
-    p.add_argument("--draws", type=int, default=200, help="perturbed robots (default: 200)")
-    p.add_argument("--seed", type=int, default=None,
-                   help="seed of the draws (default: the experiment's fitness.draw_seed + 1)")
-    p.add_argument("--n-jobs", type=int, default=2, help="parallel workers (default: 2)")
-    p.add_argument("--backend", default="threading", choices=BACKENDS,
-                   help="joblib backend: threads (the kernel releases the GIL) or loky "
-                        "processes (default: threading)")
-    p.add_argument("--runs", default="all", choices=["all", "best"],
-                   help="evaluate every GA run, or only each controller's best (default: all)")
-    p.add_argument("--success-tol", type=float, default=SUCCESS_TOL, metavar="M",
-                   help="success: final e_pos below M [m] and not diverged (default: 0.05)")
-    p.add_argument("--stress", default=None, metavar="FILE",
-                   help="TOML with [uncertainty], [disturbance] and/or [noise] replacing the "
-                        "experiment's")
-    p.add_argument("--out", default=None, metavar="FILE",
-                   help="output Parquet (default: <results>/robustness.parquet)")
 
 
 # --------------------------------------------------------------------------------------------
@@ -118,8 +72,8 @@ def load_runs(results_dir: str | Path) -> tuple[Experiment, pd.DataFrame]:
     if runs.empty:
         raise UserError(f"{path}: has no runs")
     if "run_id" not in runs.columns:
-        runs = runs.assign(run_id=[f"{c}-{s}" for c, s in zip(runs.controller, runs.seed,
-                                                              strict=True)])
+        runs = runs.assign(run_id=[run_id(c, s) for c, s in zip(runs.controller, runs.seed,
+                                                                strict=True)])
     for c in runs.controller.unique():
         if c not in GENE_NAMES:
             raise UserError(f"{path}: unknown controller {c!r}")
@@ -170,8 +124,8 @@ def actuator(plant, saturated: bool):
 
 def nominal_fitness(exp: Experiment, controller: str, genes: np.ndarray) -> np.ndarray:
     """The GA's fitness of each gene row on the experiment's own fitness scenarios."""
-    met = evaluate_batch(controller, genes, exp.fitness_scenarios(), exp.nominal, exp.options)
-    return exp.aggregate(met)
+    met = evaluate_batch(controller, genes, fitness_scenarios(exp), exp.nominal, exp.options)
+    return aggregate(exp, met)
 
 
 # --------------------------------------------------------------------------------------------
@@ -191,7 +145,7 @@ def _tasks(exp, conds, genes, draws, seed, chunk):
 
     rngs = {c: np.random.default_rng(seed) for c in conds}
     plants = {c: draw_plants(conds[c], rngs[c], draws) for c in conds}
-    base = exp.base_scenarios()
+    base = base_scenarios(exp)
     for k0 in range(0, draws, chunk):
         for dist_on, cexp in conds.items():
             scen = []
@@ -229,8 +183,9 @@ def study(exp: Experiment, runs: pd.DataFrame, draws: int, seed: int, n_jobs: in
     """
     from joblib import Parallel
 
-    if backend not in BACKENDS:
-        raise ValueError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+    if backend not in STUDY_BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; choose one of "
+                         f"{', '.join(STUDY_BACKENDS)}")
     if not (math.isfinite(success_tol) and success_tol > 0):
         raise ValueError(f"success_tol must be a finite number > 0, got {success_tol!r}")
     ctrl_order = [c for c in exp.controllers if c in set(runs.controller)]
@@ -287,10 +242,7 @@ def study(exp: Experiment, runs: pd.DataFrame, draws: int, seed: int, n_jobs: in
     out["_c"] = out.controller.map(order)
     out = out.sort_values(["_c", "_r", "saturation", "disturbed", "draw", "scenario_index"],
                           kind="stable").drop(columns=["_c", "_r"]).reset_index(drop=True)
-    cols = (["controller", "run_id", "seed", "is_best", "run_fitness", "saturation", "disturbed",
-             "draw", "scenario_index", "scenario"] + list(DRAW_FIELDS) + list(METRIC_NAMES)
-            + ["success"])
-    return out[cols]
+    return out[list(ROBUSTNESS_COLUMNS)]
 
 
 def summarize(table: pd.DataFrame, best_only: bool = True) -> pd.DataFrame:
@@ -308,49 +260,73 @@ def summarize(table: pd.DataFrame, best_only: bool = True) -> pd.DataFrame:
 
 
 # --------------------------------------------------------------------------------------------
-# Command
+# The command
 # --------------------------------------------------------------------------------------------
 
 
-def run(args) -> int:
-    if args.draws < 1:
-        raise UserError(f"--draws must be an integer >= 1, got {args.draws}")
-    if args.seed is not None and args.seed < 0:
-        raise UserError(f"--seed must be an integer >= 0, got {args.seed}")
-    if args.n_jobs < 1:
-        raise UserError(f"--n-jobs must be an integer >= 1, got {args.n_jobs}")
-    if not (math.isfinite(args.success_tol) and args.success_tol > 0):
-        raise UserError(f"--success-tol must be a finite number > 0, got {args.success_tol}")
-    exp, runs = load_runs(args.results)
+def run_study(results: str | Path, *, draws: int = 200, seed: int | None = None,
+              n_jobs: int = 2, backend: str = "threading", runs: str = "all",
+              success_tol: float | None = None, stress: str | Path | None = None,
+              out: str | Path | None = None) -> tuple[pd.DataFrame, Path, float]:
+    """Run the study on a results folder and write its table (``twmr robustness``).
+
+    Parameters
+    ----------
+    results : path — an experiment's results folder (with runs.parquet)
+    draws : int >= 1 — perturbed robots
+    seed : int >= 0, optional — seed of the draws (default: the experiment's
+        fitness.draw_seed + 1)
+    n_jobs, backend : workers and joblib backend
+    runs : 'all' or 'best' — every run, or each controller's best
+    success_tol : float > 0, optional — final e_pos threshold of success [m] (default:
+        :data:`SUCCESS_TOL`)
+    stress : path, optional — TOML replacing [uncertainty], [disturbance] and/or [noise]
+    out : path, optional — the table (default: <results>/robustness.parquet)
+
+    Returns
+    -------
+    (table, path written, elapsed [s])
+
+    Raises
+    ------
+    UserError — on a bad argument or an unreadable results folder, naming the option
+    """
+    if draws < 1:
+        raise UserError(f"--draws must be an integer >= 1, got {draws}")
+    if seed is not None and seed < 0:
+        raise UserError(f"--seed must be an integer >= 0, got {seed}")
+    if n_jobs < 1:
+        raise UserError(f"--n-jobs must be an integer >= 1, got {n_jobs}")
+    success_tol = SUCCESS_TOL if success_tol is None else success_tol
+    if not (math.isfinite(success_tol) and success_tol > 0):
+        raise UserError(f"--success-tol must be a finite number > 0, got {success_tol}")
+    runs_mode = runs
+    exp, runs = load_runs(results)
     if "finished" in runs.columns and not runs.finished.all():
         print(f"twmr robustness: note: {int((~runs.finished).sum())} run(s) did not finish all "
               f"generations; their best-so-far gains are evaluated", file=sys.stderr)
-    if args.stress:
-        exp = apply_stress(exp, args.stress)
-    seed = exp.fitness.draw_seed + 1 if args.seed is None else args.seed
+    if stress:
+        exp = apply_stress(exp, stress)
+    seed = exp.fitness.draw_seed + 1 if seed is None else seed
     if exp.fitness.robust != "none" and seed == exp.fitness.draw_seed:
         print(f"twmr robustness: note: seed {seed} is the GA's fitness.draw_seed: the first "
               f"{exp.fitness.draws} draws are the ones the gains were tuned on", file=sys.stderr)
-    out_path = Path(args.out) if args.out else Path(args.results) / OUT_FILE
+    out_path = Path(out) if out else Path(results) / OUT_FILE
     t0 = time.perf_counter()
-    table = study(exp, runs, args.draws, seed, n_jobs=args.n_jobs, backend=args.backend,
-                  success_tol=args.success_tol, only_best=args.runs == "best")
+    table = study(exp, runs, draws, seed, n_jobs=n_jobs, backend=backend,
+                  success_tol=success_tol, only_best=runs_mode == "best")
     elapsed = time.perf_counter() - t0
     conds = conditions(exp)
     meta = provenance(exp.to_dict(), robustness={
-        "draws": args.draws, "seed": seed, "runs": args.runs, "success_tol": args.success_tol,
-        "stress": args.stress, "results": str(args.results),
+        "draws": draws, "seed": seed, "runs": runs_mode, "success_tol": success_tol,
+        "stress": stress, "results": str(results),
         "disturbed_condition": {"disturbance": conds[True].disturbance.as_dict(),
                                 "noise": conds[True].noise.as_dict()},
         "saturation_condition": {"tau_max": exp.plant.tau_max, "motor": exp.plant.motor},
         "gains": _gains_meta(runs),
-        "elapsed_s": round(elapsed, 3), "n_jobs": args.n_jobs, "backend": args.backend})
+        "elapsed_s": round(elapsed, 3), "n_jobs": n_jobs, "backend": backend})
     write_table(table, out_path, meta)
-    summ = summarize(table)
-    with pd.option_context("display.width", 120, "display.max_columns", 20):
-        print(summ.to_string(index=False, float_format=lambda x: f"{x:.4g}"))
-    print(f"wrote {out_path} ({len(table)} rows, {elapsed:.1f} s)")
-    return 0
+    return table, out_path, elapsed
 
 
 def _gains_meta(runs: pd.DataFrame) -> dict:

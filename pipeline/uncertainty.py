@@ -17,12 +17,13 @@ gives the same draws:
 So the plants of K draws do not depend on the noise settings, and the first K draws of a larger
 study are the same plants as a study of K draws.
 
-Used by the robust GA fitness (``fitness.robust = 'mean' | 'worst'``: ``fitness.draws`` fixed
-draws from ``fitness.draw_seed``) and by ``twmr robustness``.
+Used by the robust fitness of :mod:`pipeline.study.objective` (``fitness.robust = 'mean' |
+'worst'``: ``fitness.draws`` fixed draws from ``fitness.draw_seed``) and by
+``twmr robustness``.
 
 Example
 -------
->>> ds = draw_set(exp, exp.base_scenarios(), np.random.default_rng(7), draws=100)
+>>> ds = draw_set(exp, base_scenarios(exp), np.random.default_rng(7), draws=100)
 >>> metrics = evaluate_batch(controller, gains, ds.scenarios, exp.nominal, exp.options)
 >>> per_draw = metrics[:, :, METRIC_NAMES.index("itae")].reshape(-1, ds.n_draws, ds.n_base)
 """
@@ -39,7 +40,7 @@ from twmr_core.disturbances import make_disturbance, measurement_noise
 from twmr_core.params import RobotParams
 from twmr_core.simulation import Scenario
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # only for the annotations: the draws need no more than the fields
     from .config import Experiment
 
 # The columns of the uniform draw, in order: factors on the nominal m, I, r, L [-], the plant's
@@ -149,7 +150,8 @@ def draw_set(exp: Experiment, base_scenarios: Sequence[Scenario], rng: np.random
     ----------
     exp : Experiment — supplies the nominal model, the plant, ``[uncertainty]``,
         ``[disturbance]`` and ``[noise]``
-    base_scenarios : sequence of Scenario — e.g. ``exp.base_scenarios()``; their own plant,
+    base_scenarios : sequence of Scenario — e.g. ``objective.base_scenarios(exp)``; their own
+        plant,
         disturbance and noise are replaced
     rng : numpy.random.Generator
     draws : int >= 1

@@ -22,8 +22,8 @@ from twmr_core.params import CONTROLLERS, DEFAULT_GAINS, ControllerOptions
 from twmr_core.references import TRAJECTORIES
 from twmr_core.simulation import COLUMN_UNITS
 
-from .errors import UserError
-from .storage import provenance, write_table
+from ..errors import UserError
+from ..storage import provenance, write_table
 
 
 def add_arguments(p):

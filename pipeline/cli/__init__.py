@@ -1,0 +1,89 @@
+"""`twmr`: the command line. Each subcommand is a module with two functions,
+``add_arguments(parser)`` and ``run(args) -> int``; this package only parses and dispatches.
+
+A subcommand's module is imported only when that subcommand runs (or its ``--help`` is asked),
+so that ``twmr --help`` and ``twmr tune --help`` import no numerical library.
+
+Errors that the user can fix (bad input, a missing file) are raised as
+:class:`pipeline.errors.UserError` or ``ValueError`` and printed as one line
+``twmr <command>: error: ...`` with exit status 2; nothing is written in that case.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from ..errors import UserError
+
+# name -> (module with add_arguments and run, one-line help)
+COMMANDS = {
+    "simulate": ("pipeline.cli.simulate", "run one closed-loop simulation, write its time series"),
+    "tune": ("pipeline.cli.tune", "tune controller gains with the GA over an experiment file"),
+    "report": ("pipeline.report", "build report/ (tables, figures) from results/"),
+    "robustness": ("pipeline.cli.robustness", "Monte Carlo robustness of tuned gains"),
+    "bench": ("pipeline.bench", "performance benchmark of the simulator and the GA"),
+}
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+def _command_of(argv) -> str | None:
+    """The subcommand named in ``argv`` (its first word that is one), or None."""
+    return next((a for a in argv if a in COMMANDS), None)
+
+
+def build_parser(available=None, argv=None) -> argparse.ArgumentParser:
+    """The `twmr` parser.
+
+    Parameters
+    ----------
+    available : iterable of str, optional — the subcommands to offer (default: all); each one
+        listed is loaded with its arguments
+    argv : list of str, optional — the command line about to be parsed (default:
+        ``sys.argv[1:]``); without ``available``, only the subcommand it names is loaded, the
+        others are listed by name and help only
+    """
+    parser = _Parser(
+        prog="twmr",
+        description="Trajectory-tracking control of a differential-drive mobile robot: "
+                    "AFSMC/SMC/Kanayama + NPID + computed torque, tuned by a genetic algorithm.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    if available is None:
+        load = {_command_of(sys.argv[1:] if argv is None else argv)}
+    else:
+        load = set(available)
+    for name, (modname, helptext) in COMMANDS.items():
+        if available is not None and name not in available:
+            continue
+        if name not in load:
+            sub.add_parser(name, help=helptext)
+            continue
+        mod = importlib.import_module(modname)
+        p = sub.add_parser(name, help=helptext, description=(mod.__doc__ or helptext).strip(),
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+        mod.add_arguments(p)
+        p.set_defaults(_run=mod.run, _parser=p)
+    return parser
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv=argv)
+    args = parser.parse_args(argv)
+    try:
+        return int(args._run(args) or 0)
+    except (UserError, ValueError, OSError) as exc:
+        # OSError: a missing file, a full disk, no permission, a directory where a file goes
+        args._parser.exit(2, f"twmr {args.command}: error: {exc}\n")
+    except KeyboardInterrupt:
+        print(f"twmr {args.command}: interrupted", file=sys.stderr)
+        return 130

@@ -1,0 +1,90 @@
+"""Tune controller gains with the genetic algorithm over an experiment file.
+
+Runs one GA (or the experiment's ga.algorithm, or --algorithm) per controller and seed of the
+experiment (SPEC §9: by default population 30, 30 generations, fitness = ITAE summed over the
+four thesis scenarios, T = 5 s), with a progress bar, and writes under OUT/<experiment>/:
+
+  runs.parquet          one row per GA run: run_id, experiment, controller, seed, config_hash,
+                        algorithm, the GA operator settings, best_fitness, the best genes
+                        (lambda1 ... kd2), n_evaluations, wall_s [s], finished
+  generations.parquet   run_id, gen, nevals, min/median/mean/std/max of the fitness, best,
+                        n_penalized (individuals with a diverged scenario)
+  evaluations.parquet   every evaluated individual: run_id, gen, genes, fitness, diverged
+  metrics.parquet       SPEC §8 metrics of each run's best individual on each scenario
+  trajectories.parquet  the time series of each run's best individual on each scenario (the
+                        columns of `twmr simulate`) with run_id, controller, scenario
+  checkpoints/          one pickle per run, rewritten after every generation
+
+Each table's schema metadata (key "twmr", JSON) holds the fully defaulted config, its hash, the
+operator settings, the project version, the git commit and the package versions. Files are
+written atomically. At the end a summary prints the best fitness per controller (median and best
+over the seeds), the fitness of the thesis's own gains on the same scenarios, and the best gains.
+
+Identical config and seed give identical results for any --n-jobs and backend. After an
+interruption (Ctrl-C, a killed job), --resume continues from the checkpoints and ends with exactly
+the result of an uninterrupted run.
+
+examples:
+  twmr tune --config experiments/thesis.toml --out results --n-jobs 2
+  twmr tune --config experiments/thesis.toml --seeds 1 2 --resume
+  twmr tune --config experiments/thesis.toml --backend dask --scheduler tcp://10.0.0.5:8786
+"""
+
+from __future__ import annotations
+
+from ..backends import BACKENDS
+from ..study.algorithms import ALGORITHMS
+
+
+def add_arguments(p):
+    p.add_argument("--config", required=True, help="experiment TOML file (see experiments/)")
+    p.add_argument("--out", default="results",
+                   help="results root; tables go to OUT/<experiment>/ (default: results)")
+    p.add_argument("--seeds", nargs="+", type=int, metavar="SEED",
+                   help="override the experiment's seeds")
+    p.add_argument("--controllers", nargs="+", metavar="NAME",
+                   help="override the experiment's controllers (afsmc, smc, kanayama)")
+    p.add_argument("--algorithm", default=None, choices=tuple(ALGORITHMS),
+                   help="override the experiment's ga.algorithm (default: the experiment's, "
+                        "'ga' when it names none)")
+    p.add_argument("--n-jobs", type=int, default=2,
+                   help="parallel workers per generation (default: 2)")
+    p.add_argument("--backend", default="threading", choices=BACKENDS,
+                   help="how each generation is split over --n-jobs workers: threading "
+                        "(default, fastest on one machine: the kernels release the GIL), loky "
+                        "(processes) or dask (a dask.distributed cluster, needs --scheduler)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="dask.distributed scheduler address, e.g. tcp://host:8786")
+    p.add_argument("--resume", action="store_true",
+                   help="continue interrupted runs from OUT/<experiment>/checkpoints/")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar (it is off anyway when stderr is not a terminal)")
+    p.add_argument("--force", action="store_true",
+                   help="replace results that another configuration of this experiment wrote "
+                        "in --out (refused by default)")
+    p.add_argument("--stop-after", type=int, default=None, metavar="GEN",
+                   help="stop each run after generation GEN, as an interruption would "
+                        "(for testing --resume)")
+
+
+def run(args) -> int:
+    from ..config import load_experiment
+    from ..tune import summary, tables_line, tune_experiment
+
+    exp = load_experiment(args.config)
+    overrides = {}
+    if args.seeds is not None:
+        overrides["seeds"] = args.seeds
+    if args.controllers is not None:
+        overrides["controllers"] = args.controllers
+    if args.algorithm is not None:
+        overrides["ga"] = {**exp.to_dict()["ga"], "algorithm": args.algorithm}
+    if overrides:
+        exp = exp.with_overrides(**overrides)
+    result = tune_experiment(exp, args.out, n_jobs=args.n_jobs, backend=args.backend,
+                             scheduler=args.scheduler, resume=args.resume,
+                             stop_after=args.stop_after, progress=not args.no_progress,
+                             force=args.force)
+    print(summary(result))
+    print(tables_line(result))
+    return 0

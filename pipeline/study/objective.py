@@ -1,0 +1,177 @@
+"""The problem an algorithm minimises: an experiment's scenarios, robust draws and aggregation.
+
+An :class:`pipeline.config.Experiment` says *what* is wanted (metric, weights, robust mode,
+draws); this module turns it into numbers:
+
+- the scenario sets: :func:`base_scenarios` (the plant, no disturbance, no noise),
+  :func:`nominal_scenarios` (plus the configured disturbance and noise) and
+  :func:`fitness_scenarios` (the set one fitness value is computed on: the nominal set, or the
+  ``fitness.draws`` perturbed copies of :mod:`pipeline.uncertainty`);
+- :func:`evaluate`: the metrics of a batch -> an :class:`Evaluation` per individual: the
+  objective vector, the diverged flag (from the kernels' ``diverged`` metric, never from a
+  threshold on the fitness) and the constraint violation;
+- :class:`ExperimentFitness`: genes -> (fitness, diverged), the callable every algorithm of
+  :mod:`pipeline.study.algorithms` is given.
+
+Today the objective is the single weighted metric of ``[fitness]`` with no constraints, so the
+objective vector has one column and the violation is 0 for every individual. Constraints on
+metrics and further objectives add columns to :func:`objectives` and terms to
+:func:`violation`; the callers already carry both.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from twmr_core.disturbances import make_disturbance, measurement_noise
+from twmr_core.metrics import M_DIVERGED, METRIC_NAMES
+
+from ..config import Experiment
+from ..uncertainty import draw_scenarios
+
+# --------------------------------------------------------------------------------------------
+# Scenario sets
+# --------------------------------------------------------------------------------------------
+
+
+def base_scenarios(exp: Experiment) -> list:
+    """The scenario set on the configured plant, without disturbance or noise."""
+    return [s.build(plant=exp.plant) for s in exp.scenarios]
+
+
+def nominal_scenarios(exp: Experiment) -> list:
+    """The scenario set on the configured plant with the configured disturbance and noise.
+
+    Random signals (a 'random' disturbance, measurement noise) come from
+    ``numpy.random.default_rng(fitness.draw_seed)``, scenario by scenario in order, so they are
+    the same for every individual, generation and seed.
+    """
+    rng = np.random.default_rng(exp.fitness.draw_seed)
+    spec = exp.disturbance.as_dict()
+    out = []
+    for s in exp.scenarios:
+        dist = make_disturbance(spec, s.n, s.dt, rng)
+        noise = measurement_noise(s.n, rng, exp.noise.std) if exp.noise.active else None
+        out.append(s.build(plant=exp.plant, disturbance=dist, noise=noise))
+    return out
+
+
+def n_draws(exp: Experiment) -> int:
+    """Perturbed plants one fitness value is averaged or maximised over (1: none)."""
+    return 1 if exp.fitness.robust == "none" else exp.fitness.draws
+
+
+def fitness_scenarios(exp: Experiment) -> list:
+    """The scenarios one fitness value is computed on.
+
+    ``robust = 'none'``: :func:`nominal_scenarios` (len = n_scenarios). Otherwise the ``draws``
+    perturbed copies of :func:`pipeline.uncertainty.draw_scenarios`, draw-major (entry
+    k * n_scenarios + s is draw k of base scenario s), drawn from
+    ``default_rng(fitness.draw_seed)``: fixed draws, identical for every individual.
+    """
+    if exp.fitness.robust == "none":
+        return nominal_scenarios(exp)
+    rng = np.random.default_rng(exp.fitness.draw_seed)
+    return draw_scenarios(exp, base_scenarios(exp), rng, exp.fitness.draws)
+
+
+# --------------------------------------------------------------------------------------------
+# Aggregation
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """What the objective says about each individual of a batch.
+
+    Attributes
+    ----------
+    objectives : ndarray, shape (n, n_objectives) — to minimise; column 0 is the fitness
+    diverged : ndarray of bool, shape (n,) — some fitness scenario diverged
+    violation : ndarray, shape (n,) — total constraint violation (0: feasible) [-]
+    """
+
+    objectives: np.ndarray
+    diverged: np.ndarray
+    violation: np.ndarray
+
+    @property
+    def fitness(self) -> np.ndarray:
+        """The single objective, shape (n,)."""
+        return self.objectives[:, 0]
+
+
+def _check_shape(exp: Experiment, metrics) -> np.ndarray:
+    metrics = np.asarray(metrics, dtype=float)
+    n = len(exp.scenarios) * n_draws(exp)
+    if metrics.ndim != 3 or metrics.shape[1] != n:
+        raise ValueError(f"metrics must have shape (n_ind, {n}, n_metrics), got {metrics.shape}")
+    return metrics
+
+
+def aggregate(exp: Experiment, metrics) -> np.ndarray:
+    """Fitness of each individual from the metrics of :func:`fitness_scenarios`.
+
+    Parameters
+    ----------
+    exp : Experiment
+    metrics : ndarray, shape (n_ind, n_fitness_scenarios, N_METRICS) — evaluate_batch output
+
+    Returns
+    -------
+    ndarray, shape (n_ind,) — weighted sum over the base scenarios of the fitness metric (a
+    diverged or non-finite run counts as ``controller.penalty``), then the mean or the worst
+    over the draws when ``robust`` is 'mean' or 'worst'.
+    """
+    metrics = _check_shape(exp, metrics)
+    val = metrics[..., METRIC_NAMES.index(exp.fitness.metric)]
+    bad = (metrics[..., M_DIVERGED] != 0) | ~np.isfinite(val)
+    val = np.where(bad, exp.options.penalty, val)
+    per_draw = (val.reshape(val.shape[0], n_draws(exp), len(exp.scenarios))
+                @ np.asarray(exp.fitness.weights))
+    if exp.fitness.robust == "worst":
+        return per_draw.max(axis=1)
+    return per_draw.mean(axis=1)
+
+
+def diverged(metrics) -> np.ndarray:
+    """Whether any scenario of each individual diverged (the kernels' flag), shape (n_ind,)."""
+    return (np.asarray(metrics)[..., M_DIVERGED] != 0).any(axis=1)
+
+
+def violation(exp: Experiment, metrics) -> np.ndarray:
+    """Total constraint violation of each individual, shape (n_ind,): the experiment declares
+    no constraints yet, so every individual is feasible (0)."""
+    return np.zeros(_check_shape(exp, metrics).shape[0])
+
+
+def evaluate(exp: Experiment, metrics) -> Evaluation:
+    """The :class:`Evaluation` of a batch from its metrics on :func:`fitness_scenarios`."""
+    return Evaluation(aggregate(exp, metrics)[:, None], diverged(metrics),
+                      violation(exp, metrics))
+
+
+class ExperimentFitness:
+    """Fitness of a gene matrix: the experiment's objective on a batch evaluator's metrics.
+
+    Parameters
+    ----------
+    exp : Experiment
+    evaluator : callable — genes (n, n_genes) -> metrics (n, n_fitness_scenarios, N_METRICS),
+        e.g. a :class:`pipeline.parallel.BatchEvaluator` on :func:`fitness_scenarios`
+
+    Calling it returns (fitness (n,), diverged (n,) bool: any scenario diverged), the contract
+    of :mod:`pipeline.study.algorithms`; :meth:`evaluate` gives the whole :class:`Evaluation`.
+    """
+
+    def __init__(self, exp: Experiment, evaluator):
+        self.exp, self.evaluator = exp, evaluator
+
+    def evaluate(self, genes) -> Evaluation:
+        return evaluate(self.exp, self.evaluator(genes))
+
+    def __call__(self, genes) -> tuple:
+        ev = self.evaluate(genes)
+        return ev.fitness, ev.diverged

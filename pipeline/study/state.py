@@ -1,0 +1,139 @@
+"""The state of one tuning run, whatever the algorithm: its result, and what its checkpoint holds.
+
+The individuals of a population are DEAP ``creator`` classes, made once, here, at import
+(guarded, since ``creator`` is global), so that a checkpoint or a worker process can unpickle
+them wherever it is loaded. Each carries its genes, its fitness and a ``diverged`` flag.
+
+A checkpoint is the pickled :meth:`RunState.to_state` dict, rewritten atomically after every
+generation, so that an interrupted run resumes bit for bit. ``algo_state`` carries what an
+algorithm needs beyond the common fields (a CMA-ES mean and covariance, say); the thesis GA
+needs nothing there.
+"""
+
+from __future__ import annotations
+
+import pickle
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from deap import base, creator, tools
+
+from ..storage import atomic_path
+from ..tables import LOG_FIELDS
+
+if not hasattr(creator, "TwmrFitnessMin"):
+    creator.create("TwmrFitnessMin", base.Fitness, weights=(-1.0,))
+if not hasattr(creator, "TwmrIndividual"):
+    creator.create("TwmrIndividual", list, fitness=creator.TwmrFitnessMin)
+Individual = creator.TwmrIndividual
+
+CHECKPOINT_VERSION = 1
+
+__all__ = ["CHECKPOINT_VERSION", "LOG_FIELDS", "Individual", "RunState", "load_checkpoint",
+           "new_logbook", "save_checkpoint"]
+
+
+def new_logbook() -> tools.Logbook:
+    """An empty logbook whose records have the columns of :data:`LOG_FIELDS`."""
+    logbook = tools.Logbook()
+    logbook.header = LOG_FIELDS
+    return logbook
+
+
+@dataclass
+class RunState:
+    """The state of one run (also what a checkpoint holds).
+
+    Attributes
+    ----------
+    controller : str; seed : int; run_key : str — the config hash the run was made with
+    gen : int — last completed generation (0 = the initial population)
+    population : list of individuals (genes, with fitness and a ``diverged`` flag)
+    hof : deap.tools.HallOfFame — best-ever individuals, best first
+    logbook : deap.tools.Logbook — one record per generation (LOG_FIELDS)
+    eval_gen, eval_genes, eval_fitness, eval_diverged : lists, one entry per generation —
+        every evaluated individual: generation (int), genes (n, n_genes), fitness (n,),
+        diverged (n,)
+    py_state, np_state : the generators' states after generation ``gen``
+    wall_s : float — wall time of the run so far [s] (summed over resumed sessions)
+    finished : bool — all generations done
+    algo_state : dict — algorithm-specific state for the checkpoint (default empty)
+    algorithm : str — the name in :data:`pipeline.study.algorithms.ALGORITHMS` that made it
+    """
+
+    controller: str
+    seed: int
+    run_key: str
+    gen: int
+    population: list
+    hof: tools.HallOfFame
+    logbook: tools.Logbook
+    eval_gen: list
+    eval_genes: list
+    eval_fitness: list
+    eval_diverged: list
+    py_state: tuple
+    np_state: dict
+    wall_s: float
+    finished: bool
+    algo_state: dict = field(default_factory=dict)
+    algorithm: str = "ga"
+
+    @property
+    def best_genes(self) -> np.ndarray:
+        return np.array(self.hof[0], dtype=float)
+
+    @property
+    def best_fitness(self) -> float:
+        return float(self.hof[0].fitness.values[0])
+
+    @property
+    def best_diverged(self) -> bool:
+        """Whether some fitness scenario of the best individual diverged."""
+        return bool(getattr(self.hof[0], "diverged", False))
+
+    @property
+    def n_evaluations(self) -> int:
+        return int(sum(len(f) for f in self.eval_fitness))
+
+    def evaluations(self) -> tuple:
+        """All evaluations: gen (N,), genes (N, n_genes), fitness (N,), diverged (N,)."""
+        gen = np.concatenate([np.full(len(f), g) for g, f in zip(self.eval_gen,
+                                                                  self.eval_fitness,
+                                                                  strict=True)])
+        return (gen, np.concatenate(self.eval_genes), np.concatenate(self.eval_fitness),
+                np.concatenate(self.eval_diverged))
+
+    def to_state(self) -> dict:
+        d = dict(self.__dict__)
+        d["version"] = CHECKPOINT_VERSION
+        return d
+
+    @classmethod
+    def from_state(cls, d: dict) -> RunState:
+        d = dict(d)
+        if d.pop("version", None) != CHECKPOINT_VERSION:
+            raise ValueError("checkpoint was written by another version of twmr")
+        return cls(**d)
+
+
+def save_checkpoint(state: RunState, path: str | Path) -> None:
+    """Pickle the run's state to ``path`` atomically (temporary file, fsync, rename)."""
+    data = pickle.dumps(state.to_state(), protocol=pickle.HIGHEST_PROTOCOL)
+    with atomic_path(path) as tmp:
+        Path(tmp).write_bytes(data)
+
+
+def load_checkpoint(path: str | Path) -> RunState:
+    """The :class:`RunState` pickled at ``path``.
+
+    Raises
+    ------
+    ValueError — if the file is not a checkpoint of this version of twmr
+    """
+    try:
+        with open(path, "rb") as fh:
+            return RunState.from_state(pickle.load(fh))
+    except (pickle.UnpicklingError, EOFError, AttributeError, TypeError, KeyError) as exc:
+        raise ValueError(f"{path}: not a readable twmr checkpoint ({exc})") from None
