@@ -1,9 +1,11 @@
-"""Experiment files: validation at the edge, the canonical form, fitness aggregation and the
-uncertainty draws."""
+"""Experiment files: validation at the edge, the canonical form, the SPEC §9 defaults and the
+uncertainty draws (the fitness built on them is tested in test_objective.py)."""
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 import math
 from pathlib import Path
 
@@ -12,13 +14,15 @@ import pytest
 
 from pipeline.config import (
     ConfigError,
-    Experiment,
+    GASettings,
+    default_bounds,
     experiment_from_dict,
     load_experiment,
 )
+from pipeline.study.algorithms import ALGORITHMS
+from pipeline.study.objective import base_scenarios
 from pipeline.uncertainty import DRAW_COLUMNS, draw_labels, draw_scenarios, draw_set
-from twmr_core import THESIS_SCENARIOS
-from twmr_core.metrics import M_DIVERGED, M_ITAE, METRIC_NAMES, N_METRICS
+from twmr_core import GENE_NAMES, THESIS_SCENARIOS
 
 ROOT = Path(__file__).resolve().parent.parent
 THESIS = ROOT / "experiments" / "thesis.toml"
@@ -40,12 +44,22 @@ def test_thesis_file_is_the_thesis_experiment():
     assert len(exp.seeds) == 5
     assert (exp.ga.population, exp.ga.generations) == (30, 30)
     assert exp.fitness.metric == "itae" and exp.fitness.robust == "none"
-    base = exp.base_scenarios()
+    base = base_scenarios(exp)
     assert [(s.trajectory, s.q0, s.T, s.dt) for s in base] == [
         (s.trajectory, s.q0, s.T, s.dt) for s in THESIS_SCENARIOS]
-    b = exp.bounds_array("afsmc")
-    assert b.shape == (11, 2)
-    assert b[0].tolist() == [0.01, 10.0] and b[5].tolist() == [0.0, 100.0]
+    for c in ("afsmc", "smc"):
+        want = [list(default_bounds(c)[g]) for g in GENE_NAMES[c]]
+        assert exp.bounds_array(c).tolist() == want
+
+
+def test_default_bounds_are_the_spec_9_table():
+    # SPEC §9: lambda in [0.01, 10], K|Q in [0, 10], Kp in [0, 100], Ki in [0, 10], Kd in [0, 10]
+    spec = {"lambda1": (0.01, 10.0), "lambda2": (0.01, 10.0), "lambda3": (0.01, 10.0),
+            "k1": (0.0, 10.0), "k2": (0.0, 10.0), "q1": (0.0, 10.0), "q2": (0.0, 10.0),
+            "kp1": (0.0, 100.0), "kp2": (0.0, 100.0), "ki1": (0.0, 10.0), "ki2": (0.0, 10.0),
+            "kd1": (0.0, 10.0), "kd2": (0.0, 10.0)}
+    for c in ("afsmc", "smc"):
+        assert default_bounds(c) == {g: spec[g] for g in GENE_NAMES[c]}
 
 
 def test_empty_config_takes_the_documented_defaults():
@@ -56,8 +70,10 @@ def test_empty_config_takes_the_documented_defaults():
     assert all(s.T == 5.0 and s.dt == 1e-3 for s in exp.scenarios)
     assert exp.fitness.weights == (1.0,) * 4
     assert exp.plant == exp.nominal
-    kb = exp.bounds_array("kanayama")
-    assert kb[:3].tolist() == [[0.0, 10.0]] * 3
+    for c in ("afsmc", "smc", "kanayama"):
+        assert exp.bounds_array(c).tolist() == [list(default_bounds(c)[g])
+                                                for g in GENE_NAMES[c]]
+    assert exp.ga == GASettings() and exp.ga.algorithm == "ga"
 
 
 def test_to_dict_round_trips_and_hash_tracks_content():
@@ -86,7 +102,7 @@ def test_plant_inherits_unset_keys_from_nominal():
     assert exp.nominal.m == 100.0 and exp.plant.m == 100.0 and exp.plant.d == 0.0
     assert exp.plant.saturation and not exp.nominal.saturation
     assert exp.plant.tau_max == 30.0
-    assert all(s.plant == exp.plant for s in exp.base_scenarios())
+    assert all(s.plant == exp.plant for s in base_scenarios(exp))
 
 
 def test_with_overrides_revalidates():
@@ -109,6 +125,8 @@ def test_with_overrides_revalidates():
     ("[ga]\nelite = 30\n", r"ga\.elite must be smaller than ga\.population"),
     ("[ga]\ncx_prob = 1.5\n", r"ga\.cx_prob must be <= 1"),
     ("[ga]\ncrossover = \"onepoint\"\n", r"ga\.crossover must be one of sbx, blend"),
+    ("[ga]\nalgorithm = \"simplex\"\n",
+     r"x\.toml: ga\.algorithm must be one of " + ", ".join(ALGORITHMS) + ", got 'simplex'$"),
     ("ga = 3\n", r"ga must be a table"),
     ("controllers = [\"pid\"]\n", r"controllers\[0\] must be one of .*kanayama, got 'pid'"),
     ("controllers = \"afsmc\"\n", r"controllers must be a non-empty list"),
@@ -175,63 +193,30 @@ def test_missing_file_and_bad_toml(tmp_path):
         load_experiment(_write(tmp_path, "[ga\npopulation = 3\n"))
 
 
-# -- fitness -----------------------------------------------------------------------------
+# -- the algorithm key and the config hash ------------------------------------------------
 
 
-def _metrics(itae, diverged=None):
-    itae = np.asarray(itae, dtype=float)
-    m = np.zeros(itae.shape + (N_METRICS,))
-    m[..., M_ITAE] = itae
-    if diverged is not None:
-        m[..., M_DIVERGED] = diverged
-    return m
+def test_default_algorithm_stays_out_of_the_canonical_form_and_the_hash():
+    exp = load_experiment(THESIS)
+    assert "algorithm" not in exp.to_dict()["ga"]
+    explicit = exp.to_dict()
+    explicit["ga"]["algorithm"] = "ga"
+    same = experiment_from_dict(explicit, "explicit.toml")
+    assert same == exp and same.config_hash() == exp.config_hash()
+    # the hash is the sha256 of exactly that canonical JSON, so old results keep theirs
+    text = json.dumps(exp.to_dict(), sort_keys=True, separators=(",", ":"))
+    assert exp.config_hash() == hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
-def test_aggregate_weighted_sum_and_penalty():
-    exp = experiment_from_dict({"fitness": {"weights": [1.0, 2.0, 0.0, 0.5]}})
-    m = _metrics([[1.0, 2.0, 3.0, 4.0], [1.0, 1.0, 1.0, 1.0]],
-                 diverged=[[0, 0, 0, 0], [0, 1, 0, 0]])
-    f = exp.aggregate(m)
-    assert f[0] == pytest.approx(1 + 4 + 0 + 2)
-    assert f[1] == pytest.approx(1 + 2 * exp.options.penalty + 0.5)
-    with pytest.raises(ValueError, match="metrics must have shape"):
-        exp.aggregate(np.zeros((2, 3, N_METRICS)))
-
-
-def test_aggregate_other_metric_counts_divergence_as_penalty():
-    exp = experiment_from_dict({"fitness": {"metric": "rms_e_pos"}})
-    m = np.zeros((1, 4, N_METRICS))
-    m[0, :, METRIC_NAMES.index("rms_e_pos")] = 0.1
-    m[0, 3, M_DIVERGED] = 1
-    assert exp.aggregate(m)[0] == pytest.approx(0.3 + exp.options.penalty)
-
-
-@pytest.mark.parametrize("mode", ["mean", "worst"])
-def test_aggregate_robust_over_draws(mode):
-    exp = experiment_from_dict({"fitness": {"robust": mode, "draws": 3},
-                                "scenarios": [{"trajectory": "line"},
-                                              {"trajectory": "eight"}]})
-    itae = np.array([[1.0, 2.0, 3.0, 4.0, 5.0, 6.0]])  # draw-major: (3 draws) x (2 scenarios)
-    per_draw = np.array([3.0, 7.0, 11.0])
-    want = per_draw.mean() if mode == "mean" else per_draw.max()
-    assert exp.aggregate(_metrics(itae))[0] == pytest.approx(want)
-
-
-def test_fitness_scenarios_fixed_and_shaped():
-    d = {"scenarios": [{"trajectory": "line", "T": 0.2}, {"trajectory": "eight", "T": 0.2}],
-         "fitness": {"robust": "mean", "draws": 3, "draw_seed": 4},
-         "noise": {"std": [0.001, 0.0, 0.0, 0.0, 0.0]},
-         "disturbance": {"kind": "random", "std": [1.0, 0.5]}}
-    exp = experiment_from_dict(d)
-    a, b = exp.fitness_scenarios(), exp.fitness_scenarios()
-    assert len(a) == 6
-    for x, y in zip(a, b, strict=True):
-        assert x.plant == y.plant
-        np.testing.assert_array_equal(x.noise, y.noise)
-        np.testing.assert_array_equal(x.disturbance, y.disturbance)
-    nominal = experiment_from_dict({**d, "fitness": {"robust": "none"}}).fitness_scenarios()
-    assert len(nominal) == 2 and nominal[0].noise is not None
-    assert all(s.plant == exp.plant for s in nominal)
+def test_another_algorithm_enters_the_canonical_form_and_changes_the_hash(monkeypatch):
+    monkeypatch.setitem(ALGORITHMS, "other", ALGORITHMS["ga"])
+    exp = load_experiment(THESIS)
+    d = exp.to_dict()
+    d["ga"]["algorithm"] = "other"
+    other = experiment_from_dict(d, "other.toml")
+    assert other.ga.algorithm == "other" and other.to_dict()["ga"]["algorithm"] == "other"
+    assert other.config_hash() != exp.config_hash()
+    assert experiment_from_dict(other.to_dict()) == other  # round trip keeps it
 
 
 # -- uncertainty draws ---------------------------------------------------------------------
@@ -240,7 +225,7 @@ def test_fitness_scenarios_fixed_and_shaped():
 def test_draws_stay_in_their_ranges_and_repeat_per_seed():
     exp = experiment_from_dict({"uncertainty": {"m": [0.5, 1.5], "I": [0.9, 1.1],
                                                 "d": [0.0, 0.05], "r": [0.95, 1.05]}})
-    base = exp.base_scenarios()
+    base = base_scenarios(exp)
     ds = draw_set(exp, base, np.random.default_rng(3), 50)
     tab = ds.table()
     assert len(tab) == 50 and len(ds.scenarios) == 200
@@ -258,7 +243,7 @@ def test_draws_stay_in_their_ranges_and_repeat_per_seed():
 
 def test_draw_labels_match_draw_major_order():
     exp = experiment_from_dict({})
-    base = exp.base_scenarios()
+    base = base_scenarios(exp)
     ds = draw_set(exp, base, np.random.default_rng(0), 3)
     k, b = draw_labels(len(base), 3)
     np.testing.assert_array_equal(k, ds.draw_index)
@@ -272,8 +257,8 @@ def test_draw_labels_match_draw_major_order():
 def test_plants_do_not_depend_on_noise_settings():
     quiet = experiment_from_dict({})
     noisy = experiment_from_dict({"noise": {"std": [0.01] * 5}})
-    a = draw_set(quiet, quiet.base_scenarios(), np.random.default_rng(1), 4)
-    b = draw_set(noisy, noisy.base_scenarios(), np.random.default_rng(1), 4)
+    a = draw_set(quiet, base_scenarios(quiet), np.random.default_rng(1), 4)
+    b = draw_set(noisy, base_scenarios(noisy), np.random.default_rng(1), 4)
     assert [d.plant for d in a.draws] == [d.plant for d in b.draws]
     assert a.scenarios[0].noise is None and b.scenarios[0].noise.std() > 0
 
@@ -283,14 +268,16 @@ def test_disturbance_scale_multiplies_amplitude():
                                 "disturbance": {"kind": "step", "amplitude": [10.0, 2.0],
                                                 "t0": 0.0},
                                 "uncertainty": {"disturbance": [0.5, 2.0]}})
-    ds = draw_set(exp, exp.base_scenarios(), np.random.default_rng(0), 5)
+    ds = draw_set(exp, base_scenarios(exp), np.random.default_rng(0), 5)
     for d, sc in zip(ds.draws, ds.scenarios, strict=True):
         assert 0.5 <= d.disturbance_scale <= 2.0
         np.testing.assert_allclose(sc.disturbance[-1], [10.0 * d.disturbance_scale,
                                                         2.0 * d.disturbance_scale])
 
 
-def test_experiment_type_and_constants():
+def test_default_scenarios_are_the_core_thesis_scenarios_bit_for_bit():
     exp = experiment_from_dict({})
-    assert isinstance(exp, Experiment)
-    assert math.isclose(exp.scenarios[1].q0[2], math.pi / 2)
+    got = [(s.trajectory, s.q0, s.T, s.dt, s.name) for s in exp.scenarios]
+    want = [(s.trajectory, s.q0, s.T, s.dt, s.name) for s in THESIS_SCENARIOS]
+    assert got == want
+    assert exp.scenarios[1].q0[2] == math.pi / 2  # exactly, not to a printed precision

@@ -13,20 +13,20 @@ import pytest
 from deap import creator
 
 from pipeline.config import experiment_from_dict
-from pipeline.ga import (
-    ExperimentFitness,
+from pipeline.parallel import BatchEvaluator, evaluate_chunk
+from pipeline.study.algorithms import ALGORITHMS, get_algorithm
+from pipeline.study.algorithms.ga import run as run_ga
+from pipeline.study.algorithms.operators import (
     build_toolbox,
     cx_blend_bounded,
     cx_sbx_bounded,
-    load_checkpoint,
     mut_gaussian_bounded,
     mut_polynomial_bounded,
-    run_ga,
-    save_checkpoint,
     seed_rngs,
     sel_tournament,
 )
-from pipeline.parallel import BatchEvaluator, evaluate_chunk, split_rows
+from pipeline.study.objective import ExperimentFitness, aggregate, fitness_scenarios
+from pipeline.study.state import load_checkpoint, save_checkpoint
 from twmr_core import evaluate_batch, pack_scenarios
 
 TINY = {"ga": {"population": 6, "generations": 3},
@@ -37,7 +37,7 @@ TINY = {"ga": {"population": 6, "generations": 3},
 @pytest.fixture(scope="module")
 def tiny():
     exp = experiment_from_dict(TINY, "tiny.toml")
-    return exp, pack_scenarios(exp.fitness_scenarios(), exp.nominal)
+    return exp, pack_scenarios(fitness_scenarios(exp), exp.nominal)
 
 
 def _run(exp, packed, controller="afsmc", seed=3, n_jobs=1, backend="loky", scheduler=None,
@@ -134,11 +134,35 @@ def test_tournament_picks_the_fittest_of_each_draw():
     assert mean_rank < 4.5  # selection pressure: better than uniform (4.5)
 
 
-def test_split_rows_covers_every_row_once():
-    for n in (1, 5, 6, 30):
-        for parts in (1, 2, 3, 8):
-            idx = [i for a, b in split_rows(n, parts) for i in range(a, b)]
-            assert idx == list(range(n))
+@pytest.mark.parametrize("backend", ["loky", "threading"])
+def test_evaluator_splits_any_batch_size_over_its_workers(tiny, backend):
+    exp, packed = tiny
+    genes = seed_rngs(0)[1].uniform(*exp.bounds_array("afsmc").T, size=(5, 11))
+    want = evaluate_batch("afsmc", genes, packed, exp.nominal, exp.options)
+    with BatchEvaluator("afsmc", packed, exp.nominal, exp.options, n_jobs=8,
+                        backend=backend) as ev:
+        for n in (1, 2, 5):  # fewer rows than workers, and more
+            np.testing.assert_array_equal(ev(genes[:n]), want[:n])
+
+
+# -- the algorithm registry ------------------------------------------------------------------
+
+
+def test_registry_names_the_ga_and_refuses_unknown_algorithms_in_one_line():
+    assert "ga" in ALGORITHMS
+    with pytest.raises(ValueError) as err:
+        get_algorithm("simplex")
+    msg = str(err.value)
+    assert "\n" not in msg and "'simplex'" in msg
+    assert all(name in msg for name in ALGORITHMS)
+
+
+def test_registry_entry_runs_the_ga_bit_for_bit(tiny):
+    exp, packed = tiny
+    with BatchEvaluator("afsmc", packed, exp.nominal, exp.options, n_jobs=1) as ev:
+        via_registry = get_algorithm("ga")(exp, "afsmc", 3, ExperimentFitness(exp, ev))
+    assert via_registry.algorithm == "ga" and via_registry.algo_state == {}
+    _same(_run(exp, packed), via_registry)
 
 
 # -- runs --------------------------------------------------------------------------------------
@@ -179,7 +203,7 @@ def test_best_is_the_minimum_of_all_evaluations_and_elite_survives(tiny):
     assert res.logbook.select("min")[-1] == res.best_fitness  # the elite is in the population
     # the fitness really is the summed ITAE of the batch evaluator
     m = evaluate_batch("afsmc", genes[:3], packed, exp.nominal, exp.options)
-    np.testing.assert_array_equal(fit[:3], exp.aggregate(m))
+    np.testing.assert_array_equal(fit[:3], aggregate(exp, m))
     lo, hi = exp.bounds_array("afsmc").T
     assert (genes >= lo).all() and (genes <= hi).all()
 
@@ -192,6 +216,21 @@ def test_diverged_individuals_get_the_penalty_and_the_run_continues(tiny):
     assert (fit[div] >= exp.options.penalty).all()
     assert (fit[~div] < exp.options.penalty).all()
     assert res.finished
+
+
+def test_divergence_is_counted_by_the_kernels_flag_not_by_a_fitness_threshold():
+    # With a small weight a diverged run's fitness lies far below the penalty, so a threshold
+    # on the fitness would count none of them; the flag counts each.
+    d = {**TINY, "fitness": {"weights": [1e-9, 1e-9]}}
+    exp = experiment_from_dict(d, "light.toml")
+    packed = pack_scenarios(fitness_scenarios(exp), exp.nominal)
+    res = _run(exp, packed, controller="smc", seed=2)
+    gen, _, fit, div = res.evaluations()
+    assert div[gen == 0].any() and (fit[div] < exp.options.penalty).all()
+    assert res.logbook.select("n_penalized")[0] == int(div[gen == 0].sum())
+    assert [ind.diverged for ind in res.population] == [
+        bool(d) for d in ExperimentFitness(exp, lambda g: evaluate_batch(
+            "smc", g, packed, exp.nominal, exp.options))(np.array(res.population))[1]]
 
 
 def test_resume_after_stop_is_bit_for_bit(tiny, tmp_path):
@@ -238,7 +277,7 @@ def test_evaluate_function_and_individuals_pickle(tiny, tmp_path):
     res = _run(exp, packed, stop_after=0)
     ck = tmp_path / "c.pkl"
     save_checkpoint(res, ck)
-    code = ("import sys; from pipeline.ga import load_checkpoint; "
+    code = ("import sys; from pipeline.study.state import load_checkpoint; "
             "r = load_checkpoint(sys.argv[1]); print(type(r.population[0]).__name__, "
             "repr(r.best_fitness))")
     out = subprocess.run([sys.executable, "-c", code, str(ck)], capture_output=True,
@@ -258,9 +297,9 @@ def test_dask_backend_matches_loky(tiny):
 
 def test_evaluator_rejects_bad_settings(tiny):
     exp, packed = tiny
-    with pytest.raises(ValueError, match="unknown backend"):
+    with pytest.raises(ValueError, match="--backend must be one of threading, loky, dask"):
         BatchEvaluator("afsmc", packed, exp.nominal, exp.options, backend="mpi")
-    with pytest.raises(ValueError, match="needs a scheduler"):
+    with pytest.raises(ValueError, match="needs --scheduler"):
         BatchEvaluator("afsmc", packed, exp.nominal, exp.options, backend="dask")
-    with pytest.raises(ValueError, match="n_jobs"):
+    with pytest.raises(ValueError, match="n-jobs"):
         BatchEvaluator("afsmc", packed, exp.nominal, exp.options, n_jobs=0)
