@@ -1246,18 +1246,17 @@ def _robustness(rep: Report, results: Path):
 # --------------------------------------------------------------------------------------------
 
 def _tune_first(config: str, results: Path, n_jobs: int):
-    from . import cli
+    from .config import load_experiment
+    from .tune import summary, tables_line, tune_experiment
 
     if not Path(config).exists():
         raise UserError(f"no results under {results} and no experiment file {config} to "
                         "tune them from (give --config FILE or run twmr tune first)")
     print(f"twmr report: no results under {results}; running twmr tune --config {config} "
           f"--out {results} first", file=sys.stderr)
-    argv = ["tune", "--config", config, "--out", str(results), "--n-jobs", str(n_jobs)]
-    args = cli.build_parser(available={"tune"}).parse_args(argv)
-    rc = int(args._run(args) or 0)
-    if rc != 0:
-        raise UserError(f"twmr tune failed (exit status {rc}); no report written")
+    result = tune_experiment(load_experiment(config), results, n_jobs=n_jobs)
+    print(summary(result))
+    print(tables_line(result))
 
 
 def _config_name(config: str) -> str | None:

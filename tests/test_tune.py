@@ -12,7 +12,8 @@ import pytest
 from pipeline import cli
 from pipeline.config import experiment_from_dict, load_experiment
 from pipeline.storage import read_meta
-from pipeline.tune import (
+from pipeline.study.algorithms import ALGORITHMS
+from pipeline.tables import (
     ALL_GENES,
     EVALUATIONS_COLUMNS,
     GENERATIONS_COLUMNS,
@@ -20,8 +21,8 @@ from pipeline.tune import (
     RUNS_COLUMNS,
     TABLES,
     TRAJECTORY_COLUMNS,
-    run_key,
 )
+from pipeline.tune import run_key, tune_experiment
 from twmr_core import PUBLIC_COLUMNS
 from twmr_core.params import GENE_NAMES
 
@@ -95,6 +96,7 @@ def test_tables_have_the_listed_schemas(tiny_run):
         assert col in t["runs"].columns
     assert set(t["trajectories"].columns) >= set(PUBLIC_COLUMNS)
     runs = t["runs"]
+    assert (runs["algorithm"] == "ga").all()
     assert runs["seed"].dtype == np.int64 and runs["finished"].dtype == bool
     assert t["evaluations"]["diverged"].dtype == bool
     assert t["evaluations"]["gen"].dtype == np.int64
@@ -167,6 +169,40 @@ def test_n_jobs_2_gives_the_same_tables(tiny_run, tmp_path):
     cfg, out, ref = tiny_run
     assert _tune(cfg, tmp_path, "--n-jobs", "2") == 0
     _assert_tables_equal(ref, _read(tmp_path))
+
+
+def test_the_library_call_gives_the_cli_tables(tiny_run, tmp_path):
+    cfg, out, ref = tiny_run
+    result = tune_experiment(load_experiment(cfg), tmp_path, n_jobs=1, progress=False)
+    assert sorted(result.runs) == sorted(ref["runs"]["run_id"])
+    _assert_tables_equal(ref, _read(tmp_path))
+    _assert_tables_equal(ref, result.tables)
+
+
+def test_tune_dispatches_through_the_algorithm_registry(tiny_run, tmp_path, monkeypatch):
+    cfg, out, ref = tiny_run
+    calls = []
+
+    def spy(exp, controller, seed, fitness, **kw):
+        calls.append((controller, seed))
+        return ALGORITHMS["ga"](exp, controller, seed, fitness, **kw)
+
+    monkeypatch.setitem(ALGORITHMS, "spy", spy)
+    assert _tune(cfg, tmp_path, "--n-jobs", "1", "--algorithm", "ga") == 0
+    _assert_tables_equal(ref, _read(tmp_path))  # --algorithm ga: today's tables, same hash
+    exp = load_experiment(cfg)
+    spied = exp.with_overrides(ga={**exp.to_dict()["ga"], "algorithm": "spy"})
+    tune_experiment(spied, tmp_path / "spy", n_jobs=1, progress=False)
+    assert calls == [(c, s) for c in exp.controllers for s in exp.seeds]
+
+
+def test_unknown_algorithm_is_one_line_naming_the_allowed_ones(tiny_toml, tmp_path, capsys):
+    with pytest.raises(SystemExit) as info:
+        _tune(tiny_toml, tmp_path / "out", "--algorithm", "simplex")
+    assert info.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert "simplex" in err and all(a in err for a in ALGORITHMS) and "\n" not in err
+    assert not (tmp_path / "out").exists()
 
 
 def test_resume_after_interruption_gives_the_uninterrupted_tables(tiny_run, tmp_path):
