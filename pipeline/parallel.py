@@ -8,7 +8,7 @@ on one of three backends:
   (scenario, block of 32 individuals) work items, or the plain kernel's rows. This is the
   fastest on one machine (``make bench``: a 30-individual generation in about half the time of
   two loky processes, which must split rows and pay for pickling);
-- ``loky``: worker processes (joblib's reusable loky executor), reused across generations; the
+- ``loky``: worker processes (a loky pool of joblib's), reused across generations; the
   rows are split into ``n_jobs`` contiguous chunks, each evaluated by :func:`evaluate_rows` (a
   top-level, picklable function around ``twmr_core.evaluate_batch``);
 - ``dask``: the same chunks submitted to a running ``dask.distributed`` scheduler
@@ -18,7 +18,7 @@ Every backend splits with the one splitter of the kernels, ``twmr_core``'s
 ``split_over_threads``, given the backend's executor.
 
 Each row's result depends only on that row, so every backend and every ``n_jobs`` gives the
-same numbers, bit for bit. ``n_jobs = 1`` evaluates in this process.
+same numbers, bit for bit. ``n_jobs = 1`` evaluates in this process (on Dask: in one task).
 """
 
 from __future__ import annotations
@@ -112,11 +112,11 @@ class BatchEvaluator:
 
             self._executor = ThreadPoolExecutor(self.n_jobs, thread_name_prefix="twmr-eval")
         elif self.backend == "loky":
-            from joblib.externals.loky import get_reusable_executor
+            from joblib.externals.loky import ProcessPoolExecutor
 
-            # joblib's own process pool, kept alive across calls and runs (never shut down
-            # here, as joblib does not either).
-            self._executor = get_reusable_executor(max_workers=self.n_jobs)
+            # a pool of our own, not loky's process-wide reusable one: joblib.Parallel (the
+            # robustness study) keeps its own state on that one and breaks if it is shared
+            self._executor = ProcessPoolExecutor(self.n_jobs)
         else:
             from dask.distributed import Client
 
@@ -128,7 +128,7 @@ class BatchEvaluator:
             self._executor = _DaskExecutor(self._client)
 
     def close(self):
-        if self.backend == "threading" and self._executor is not None:
+        if self._client is None and self._executor is not None:
             self._executor.shutdown(wait=True)
         self._executor = None
         if self._client is not None:
@@ -150,7 +150,11 @@ class BatchEvaluator:
             return evaluate_batch(self.controller, genes, *args, n_threads=self.n_jobs,
                                   executor=self._executor)
         task = partial(evaluate_rows, self.controller, genes, *args)
-        if genes.shape[0] == 0:
+        n = genes.shape[0]
+        if n == 0:
             return task(0, 0)
-        parts = split_over_threads(task, genes.shape[0], self.n_jobs, self._executor)
+        if self.backend == "dask" and self.n_jobs == 1:
+            # the splitter runs a single piece in this process; the cluster is asked for here
+            return self._executor.submit(task, 0, n).result()
+        parts = split_over_threads(task, n, self.n_jobs, self._executor)
         return np.concatenate(parts, axis=0)

@@ -145,6 +145,18 @@ def test_evaluator_splits_any_batch_size_over_its_workers(tiny, backend):
             np.testing.assert_array_equal(ev(genes[:n]), want[:n])
 
 
+def test_loky_evaluator_leaves_joblib_usable_in_the_same_process(tiny):
+    # the robustness study runs joblib.Parallel(loky) in a process that may have tuned before
+    from joblib import Parallel, delayed
+
+    exp, packed = tiny
+    with BatchEvaluator("afsmc", packed, exp.nominal, exp.options, n_jobs=2,
+                        backend="loky") as ev:
+        ev(np.tile(exp.bounds_array("afsmc").mean(axis=1), (3, 1)))
+        assert Parallel(n_jobs=2, backend="loky")(delayed(abs)(i) for i in (-1, -2)) == [1, 2]
+    assert Parallel(n_jobs=2, backend="loky")(delayed(abs)(i) for i in (-3, -4)) == [3, 4]
+
+
 # -- the algorithm registry ------------------------------------------------------------------
 
 

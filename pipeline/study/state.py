@@ -30,8 +30,8 @@ Individual = creator.TwmrIndividual
 
 CHECKPOINT_VERSION = 1
 
-__all__ = ["CHECKPOINT_VERSION", "LOG_FIELDS", "Individual", "RunState", "load_checkpoint",
-           "new_logbook", "save_checkpoint"]
+__all__ = ["CHECKPOINT_VERSION", "LOG_FIELDS", "Individual", "RunState", "evaluate_individuals",
+           "load_checkpoint", "new_logbook", "record_generation", "save_checkpoint"]
 
 
 def new_logbook() -> tools.Logbook:
@@ -39,6 +39,41 @@ def new_logbook() -> tools.Logbook:
     logbook = tools.Logbook()
     logbook.header = LOG_FIELDS
     return logbook
+
+
+def evaluate_individuals(fitness, individuals) -> tuple:
+    """Evaluate ``individuals`` as one batch and set each one's fitness and ``diverged`` flag.
+
+    Parameters
+    ----------
+    fitness : callable — genes (n, n_genes) -> (fitness (n,), diverged (n,) bool)
+    individuals : list of Individual
+
+    Returns
+    -------
+    genes (n, n_genes), fitness (n,), diverged (n,) — the entries of one generation in
+    ``RunState.eval_*``
+    """
+    genes = np.array(individuals, dtype=float).reshape(len(individuals), -1)
+    if genes.shape[0] == 0:
+        return genes, np.zeros(0), np.zeros(0, dtype=bool)
+    fit, div = fitness(genes)
+    fit, div = np.asarray(fit, dtype=float), np.asarray(div, dtype=bool)
+    for ind, f, d in zip(individuals, fit, div, strict=True):
+        ind.fitness.values = (float(f),)
+        ind.diverged = bool(d)
+    return genes, fit, div
+
+
+def record_generation(logbook, gen: int, nevals: int, population, hof) -> None:
+    """Append generation ``gen``'s record (:data:`LOG_FIELDS`) to ``logbook``: the fitness
+    statistics of ``population``, the best-ever fitness, and n_penalized, the number of its
+    individuals whose ``diverged`` flag is set."""
+    f = np.array([ind.fitness.values[0] for ind in population])
+    n_div = sum(bool(ind.diverged) for ind in population)
+    logbook.record(gen=gen, nevals=nevals, min=float(f.min()), median=float(np.median(f)),
+                   mean=float(f.mean()), std=float(f.std()), max=float(f.max()),
+                   best=float(hof[0].fitness.values[0]), n_penalized=int(n_div))
 
 
 @dataclass

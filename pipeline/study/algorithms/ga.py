@@ -14,35 +14,20 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-import numpy as np
 from deap import tools
 
 from ...config import Experiment
-from ..state import RunState, load_checkpoint, new_logbook, save_checkpoint
+from ..state import (
+    RunState,
+    evaluate_individuals,
+    load_checkpoint,
+    new_logbook,
+    record_generation,
+    save_checkpoint,
+)
 from .operators import build_toolbox, seed_rngs
 
 NAME = "ga"
-
-
-def _record(logbook, gen: int, nevals: int, population, hof):
-    f = np.array([ind.fitness.values[0] for ind in population])
-    n_div = sum(bool(ind.diverged) for ind in population)
-    logbook.record(gen=gen, nevals=nevals, min=float(f.min()), median=float(np.median(f)),
-                   mean=float(f.mean()), std=float(f.std()), max=float(f.max()),
-                   best=float(hof[0].fitness.values[0]), n_penalized=int(n_div))
-
-
-def _evaluate(fitness, individuals) -> tuple:
-    """Evaluate ``individuals`` as one batch; set each one's fitness and ``diverged`` flag."""
-    genes = np.array(individuals, dtype=float).reshape(len(individuals), -1)
-    if genes.shape[0] == 0:
-        return genes, np.zeros(0), np.zeros(0, dtype=bool)
-    fit, div = fitness(genes)
-    fit, div = np.asarray(fit, dtype=float), np.asarray(div, dtype=bool)
-    for ind, f, d in zip(individuals, fit, div, strict=True):
-        ind.fitness.values = (float(f),)
-        ind.diverged = bool(d)
-    return genes, fit, div
 
 
 def run(exp: Experiment, controller: str, seed: int, fitness, *, run_key: str = "",
@@ -96,11 +81,11 @@ def run(exp: Experiment, controller: str, seed: int, fitness, *, run_key: str = 
     if state is None:
         wall0 = 0.0
         pop = tb.population(ga.population)
-        genes, fit, div = _evaluate(fitness, pop)
+        genes, fit, div = evaluate_individuals(fitness, pop)
         hof = tools.HallOfFame(max(1, ga.elite))
         hof.update(pop)
         logbook = new_logbook()
-        _record(logbook, 0, len(pop), pop, hof)
+        record_generation(logbook, 0, len(pop), pop, hof)
         state = RunState(controller, seed, run_key, 0, pop, hof, logbook, [0], [genes], [fit],
                          [div], (), {}, 0.0, False, algorithm=NAME)
         state.finished = ga.generations == 0
@@ -117,10 +102,10 @@ def run(exp: Experiment, controller: str, seed: int, fitness, *, run_key: str = 
         elite = [tb.clone(ind) for ind in state.hof[: ga.elite]]
         offspring = tb.vary(tb.select(state.population, len(state.population) - len(elite)))
         invalid = [ind for ind in offspring if not ind.fitness.valid]
-        genes, fit, div = _evaluate(fitness, invalid)
+        genes, fit, div = evaluate_individuals(fitness, invalid)
         state.population = elite + offspring
         state.hof.update(offspring)
-        _record(state.logbook, gen, len(invalid), state.population, state.hof)
+        record_generation(state.logbook, gen, len(invalid), state.population, state.hof)
         state.eval_gen.append(gen)
         state.eval_genes.append(genes)
         state.eval_fitness.append(fit)
