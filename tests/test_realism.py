@@ -333,6 +333,7 @@ def _results(tmp_path, config=TINY):
 
     from pipeline.config import experiment_from_dict
     from pipeline.storage import provenance, write_table
+    from pipeline.tables import run_id
     from twmr_core import GENE_NAMES
 
     exp = experiment_from_dict(config)
@@ -340,7 +341,7 @@ def _results(tmp_path, config=TINY):
     for c in exp.controllers:
         for s in exp.seeds:
             genes = np.asarray(DEFAULT_GAINS[c]) * (1.0 + 0.1 * (s - 1))
-            rows.append({"run_id": f"{c}-{s}", "controller": c, "seed": s,
+            rows.append({"run_id": run_id(c, s), "controller": c, "seed": s,
                          **dict(zip(GENE_NAMES[c], genes, strict=True))})
     folder = tmp_path / exp.name
     write_table(pd.DataFrame(rows), folder / "runs.parquet", provenance(exp.to_dict()))
@@ -371,9 +372,9 @@ def test_robustness_table_layout(tiny):
 
 def test_robustness_rows_match_a_direct_simulation(tiny):
     exp, runs, tab = tiny
-    row = tab[(tab.controller == "kanayama") & (tab.run_id == "kanayama-2") & tab.saturation
+    row = tab[(tab.controller == "kanayama") & (tab.run_id == "kanayama-s2") & tab.saturation
               & ~tab.disturbed & (tab.draw == 2) & (tab.scenario_index == 1)].iloc[0]
-    genes = runs.set_index("run_id").loc["kanayama-2", ["kx", "ky", "ktheta", "kp1", "ki1", "kd1",
+    genes = runs.set_index("run_id").loc["kanayama-s2", ["kx", "ky", "ktheta", "kp1", "ki1", "kd1",
                                                          "kp2", "ki2", "kd2"]].to_numpy(float)
     plant = RobotParams(m=row.m, I=row.I, d=row.d, saturation=True)
     sc = exp.scenarios[1]
@@ -381,6 +382,23 @@ def test_robustness_rows_match_a_direct_simulation(tiny):
                    nominal=exp.nominal, options=exp.options)
     assert row.itae == pytest.approx(res.metrics["itae"], rel=1e-12)
     assert row.max_abs_tau == pytest.approx(res.metrics["max_abs_tau"], rel=1e-12)
+
+
+def test_runs_without_a_run_id_column_get_the_tune_run_id(tmp_path):
+    import pandas as pd
+
+    from pipeline.robustness import load_runs
+    from pipeline.storage import read_meta, write_table
+    from pipeline.tables import run_id
+
+    folder = _results(tmp_path)
+    runs = pd.read_parquet(folder / "runs.parquet")
+    write_table(runs.drop(columns=["run_id"]), folder / "runs.parquet",
+                read_meta(folder / "runs.parquet"))
+    _, loaded = load_runs(folder)
+    assert loaded.run_id.tolist() == [run_id(c, s) for c, s in zip(runs.controller, runs.seed,
+                                                                   strict=True)]
+    assert loaded.run_id.tolist() == runs.run_id.tolist()
 
 
 def test_robustness_same_seed_same_table(tiny):
