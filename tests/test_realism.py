@@ -552,7 +552,7 @@ d = [0.0, 0.2]
 
 def test_robustness_section_writes_figures_tables_and_claims(tmp_path):
     from pipeline.cli import main
-    from pipeline.report_robustness import robustness_section
+    from pipeline.report.sections.robustness import robustness_section
 
     folder = _results(tmp_path, {**TINY, "controllers": ["afsmc", "smc", "kanayama"]})
     assert main(["robustness", "--results", str(folder), "--draws", "3", "--n-jobs", "1"]) == 0
@@ -593,7 +593,7 @@ def _fake_best(afsmc_ok, smc_ok, afsmc_err, smc_err, n=20):
 
 
 def test_claim_verdicts_follow_the_stated_criteria():
-    from pipeline.report_robustness import claims
+    from pipeline.report.sections.robustness import claims
 
     good = claims(_fake_best(1.0, 0.5, 0.1, 0.2), 20.45)
     assert all("**supported**" in s and "not supported" not in s for s in good)

@@ -3,7 +3,8 @@
 :func:`robustness_section` reads every ``<results>/<experiment>/robustness.parquet`` (or
 ``<results>/robustness.parquet`` itself), writes its figures to ``<out>/figures/`` and its tables
 to ``<out>/tables/``, and returns the Markdown (level-3 headings and below; the caller writes the
-section heading). Figures use matplotlib's Agg backend; nothing is simulated here.
+section heading). Its figures are drawn by :mod:`pipeline.report.figures.robustness`; nothing
+is simulated here.
 
 Each thesis claim gets one plain sentence with the numbers behind it, for the ideal actuator (the
 thesis's setting) and for the saturated one (|tau| <= tau_max), judged by fixed criteria stated
@@ -20,19 +21,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+import pandas as pd
 
-matplotlib.use("Agg")
+from twmr_core import RobotParams
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+from ...robustness import OUT_FILE, SUCCESS_TOL, summarize
+from ...storage import read_meta
+from ..figures.robustness import CONDITION_LABELS, boxes, success_bars
+from ..markdown import md_table, pct, short
 
-from .robustness import OUT_FILE, summarize  # noqa: E402
-from .storage import read_meta  # noqa: E402
-
-DPI = 110
-MIN_BOX = 5                # fewer surviving runs than this are drawn as points, not a box
 SUPPORT_SUCCESS = 0.90     # success rate that counts as robust [-]
 SUPPORT_DROP = 0.05        # largest drop of the success rate a disturbance may cause [-]
 CRITERIA = (
@@ -44,10 +42,6 @@ CRITERIA = (
     f"RMS e_pos is lower than SMC's in more than half of the pairs and its success rate is not "
     f"lower (better than SMC)."
 )
-_COND = {(False, False): "ideal actuator", (True, False): "saturated",
-         (False, True): "ideal + disturbance", (True, True): "saturated + disturbance"}
-_COND_COLOURS = {(False, False): "tab:blue", (True, False): "tab:red",
-                 (False, True): "tab:cyan", (True, True): "tab:orange"}
 
 
 def find_tables(results_dir: str | Path) -> list[Path]:
@@ -58,134 +52,6 @@ def find_tables(results_dir: str | Path) -> list[Path]:
     # the thesis's own experiment first, the others by name
     return sorted(results_dir.glob(f"*/{OUT_FILE}"), key=lambda p: (p.parent.name != "thesis",
                                                                        p.parent.name))
-
-
-# --------------------------------------------------------------------------------------------
-# Figures
-# --------------------------------------------------------------------------------------------
-
-
-def _boxes(best: pd.DataFrame, column: str, ylabel: str, title: str, path: Path,
-           hline: float | None = None, hlabel: str = "", ymax: float | None = None) -> Path:
-    """One panel per scenario (pooling them would mix errors of very different size); per
-    controller a box per condition. Diverged runs are left out of the boxes and counted at the
-    bottom of the panel; a condition where every run diverged gets no box but a hatched column
-    marked "all diverged", one with fewer than :data:`MIN_BOX` survivors shows them as points;
-    with ``ymax``, values above it are counted at the top."""
-    ctrls = list(dict.fromkeys(best.controller))
-    scen = list(dict.fromkeys(best.sort_values("scenario_index").scenario))
-    conds = ((False, False), (False, True), (True, False), (True, True))
-    ncol = 2 if len(scen) > 1 else 1
-    nrow = int(np.ceil(len(scen) / ncol))
-    fig, axes = plt.subplots(nrow, ncol, figsize=(6.2 * ncol, 3.6 * nrow), squeeze=False,
-                             sharey=True)
-    for ax, name in zip(axes.flat, scen, strict=False):
-        pos, data, cols, notes, above, all_div = [], [], [], [], [], []
-        for i, c in enumerate(ctrls):
-            for j, (sat, dist_on) in enumerate(conds):
-                sel = best[(best.controller == c) & (best.saturation == sat)
-                           & (best.disturbed == dist_on) & (best.scenario == name)]
-                ok = sel[~sel.diverged][column].to_numpy(float)
-                ok = ok[np.isfinite(ok) & (ok > 0)]
-                x = 5 * i + j
-                n_div = int(sel.diverged.sum())
-                if len(sel) and n_div == len(sel):
-                    # nothing but diverged runs: no box (a diverged run's metrics stop at the
-                    # divergence), a hatched column and the count instead
-                    ax.axvspan(x - 0.4, x + 0.4, fc="none", ec="darkred", hatch="///", lw=0,
-                               alpha=0.5)
-                    all_div.append((x, n_div))
-                    continue
-                if 0 < ok.size < MIN_BOX:
-                    # too few survivors for a box: the values themselves
-                    ax.plot([x] * ok.size, ok, "D", color=_COND_COLOURS[(sat, dist_on)],
-                            mec="black", ms=4)
-                    ok = ok[:0]
-                if ok.size:
-                    pos.append(x)
-                    data.append(ok)
-                    cols.append(_COND_COLOURS[(sat, dist_on)])
-                if n_div:
-                    notes.append((x, n_div))
-                if ymax is not None and (ok > ymax).any():
-                    above.append((x, int((ok > ymax).sum())))
-        if not data:  # keep the box plot's calls below valid
-            data, pos, cols = [np.array([np.nan])], [0], ["none"]
-        bp = ax.boxplot(data, positions=pos, widths=0.8, patch_artist=True, showfliers=True,
-                        flierprops={"ms": 2.5, "alpha": 0.5})
-        for patch, col in zip(bp["boxes"], cols, strict=True):
-            patch.set_facecolor(col)
-            patch.set_alpha(0.6)
-        for med in bp["medians"]:
-            med.set_color("black")
-        if hline is not None:
-            ax.axhline(hline, color="black", ls="--", lw=1.0)
-        ax.set_yscale("log")
-        if ymax is not None:
-            ax.set_ylim(top=ymax)
-            for x, k in above:
-                ax.annotate(f"{k} ↑", (x, 1), xycoords=("data", "axes fraction"),
-                            xytext=(0, -9), textcoords="offset points", ha="center",
-                            fontsize=6.5, color="black")
-        ax.set_xticks([5 * i + 1.5 for i in range(len(ctrls))])
-        ax.set_xlim(-1, 5 * len(ctrls) - 1)
-        ax.set_xticklabels(ctrls)
-        ax.set_title(name, fontsize=10)
-        ax.grid(alpha=0.3, axis="y")
-        for x, k in notes:
-            ax.annotate(f"{k}\ndiv.", (x, 0), xycoords=("data", "axes fraction"),
-                        xytext=(0, 3), textcoords="offset points", ha="center", fontsize=6.5,
-                        color="darkred")
-        for x, k in all_div:
-            ax.annotate(f"all {k}\ndiverged", (x, 0.5), xycoords=("data", "axes fraction"),
-                        ha="center", va="center", fontsize=6.5, color="darkred", rotation=90,
-                        bbox={"fc": "white", "ec": "none", "alpha": 0.8, "pad": 1})
-    for ax in axes.flat[len(scen):]:
-        ax.set_visible(False)
-    for ax in axes[:, 0]:
-        ax.set_ylabel(ylabel)
-    handles = [plt.Rectangle((0, 0), 1, 1, fc=_COND_COLOURS[k], alpha=0.6) for k in conds]
-    labels = [_COND[k] for k in conds]
-    if hline is not None:
-        handles.append(plt.Line2D([0], [0], color="black", ls="--"))
-        labels.append(hlabel)
-    fig.legend(handles, labels, fontsize=8, loc="lower center", ncol=len(labels),
-               frameon=False, title="evaluation condition", title_fontsize=8)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout(rect=(0, 0.07, 1, 1))
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
-
-
-def _success_bars(summ: pd.DataFrame, title: str, path: Path) -> Path:
-    ctrls = list(dict.fromkeys(summ.controller))
-    fig, ax = plt.subplots(figsize=(8, 4))
-    width = 0.2
-    for j, key in enumerate(((False, False), (False, True), (True, False), (True, True))):
-        vals = []
-        for c in ctrls:
-            r = summ[(summ.controller == c) & (summ.saturation == key[0])
-                     & (summ.disturbed == key[1])]
-            vals.append(100 * float(r.success_rate.iloc[0]) if len(r) else np.nan)
-        x = np.arange(len(ctrls)) + (j - 1.5) * width
-        bars = ax.bar(x, vals, width, color=_COND_COLOURS[key], alpha=0.75, label=_COND[key])
-        for b, v in zip(bars, vals, strict=True):
-            if np.isfinite(v):
-                ax.text(b.get_x() + b.get_width() / 2, v + 1, f"{v:.0f}", ha="center",
-                        fontsize=7)
-    ax.set_xticks(np.arange(len(ctrls)))
-    ax.set_xticklabels(ctrls)
-    ax.set_ylim(0, 125)
-    ax.set_ylabel("success rate [%]")
-    ax.set_title(title, fontsize=10)
-    ax.grid(alpha=0.3, axis="y")
-    ax.legend(fontsize=8, ncol=4, loc="upper center", title="evaluation condition",
-              title_fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
 
 
 # --------------------------------------------------------------------------------------------
@@ -216,15 +82,6 @@ def _paired_wins(best, a, b, sat, dist_on) -> tuple[float, int]:
     return float(wins / len(ea)), len(ea)
 
 
-def _pct(x: float) -> str:
-    """A rate as a percentage; never rounds a failure away (0.9988 is 99.9 %, not 100 %)."""
-    if not np.isfinite(x):
-        return "n/a"
-    if 0 < x < 1:
-        return f"{100 * x:.1f} %" if 0.001 <= x <= 0.999 else f"{100 * x:.2f} %"
-    return f"{100 * x:.0f} %"
-
-
 def claims(best: pd.DataFrame, tau_max: float) -> list[str]:
     """One sentence per thesis claim (see the module docstring for the criteria)."""
     ctrls = set(best.controller)
@@ -237,7 +94,7 @@ def claims(best: pd.DataFrame, tau_max: float) -> list[str]:
     for sat in (False, True):
         r, n = _rate(best, "afsmc", sat, False)
         verdict = "supported" if r >= SUPPORT_SUCCESS else "not supported"
-        parts.append(f"{act[sat]} **{verdict}** (AFSMC succeeds on {_pct(r)} of {n} perturbed "
+        parts.append(f"{act[sat]} **{verdict}** (AFSMC succeeds on {pct(r)} of {n} perturbed "
                      f"runs)")
     out.append("*Robust to uncertainty*: " + "; ".join(parts) + ".")
 
@@ -254,7 +111,7 @@ def claims(best: pd.DataFrame, tau_max: float) -> list[str]:
         why = (" — it already misses the bar without the disturbance"
                if not ok and r0 < SUPPORT_SUCCESS else "")
         parts.append(f"{act[sat]} **{'supported' if ok else 'not supported'}**{why} (success "
-                     f"{_pct(r1)} with the disturbance against {_pct(r0)} without; median "
+                     f"{pct(r1)} with the disturbance against {pct(r0)} without; median "
                      f"change of RMS e_pos on the same robots {100 * (ratio - 1):+.1f} %)")
     out.append("*Robust to disturbances*: " + "; ".join(parts) + ".")
 
@@ -269,35 +126,21 @@ def claims(best: pd.DataFrame, tau_max: float) -> list[str]:
             rs, _ = _rate(best, "smc", sat, False)
             ok = w > 0.5 and ra >= rs
             parts.append(f"{act[sat]} **{'supported' if ok else 'not supported'}** (AFSMC has "
-                         f"the lower RMS e_pos on {_pct(w)} of {n} paired runs; success "
-                         f"{_pct(ra)} against SMC's {_pct(rs)})")
+                         f"the lower RMS e_pos on {pct(w)} of {n} paired runs; success "
+                         f"{pct(ra)} against SMC's {pct(rs)})")
         out.append("*Better than SMC*: " + "; ".join(parts) + ".")
     if "kanayama" in ctrls:
         w, n = _paired_wins(best, "afsmc", "kanayama", True, False)
         w0, _ = _paired_wins(best, "afsmc", "kanayama", False, False)
         out.append(f"For reference, against the classic Kanayama law AFSMC has the lower RMS "
-                   f"e_pos on {_pct(w0)} of the paired runs with the ideal actuator and on "
-                   f"{_pct(w)} with saturation.")
+                   f"e_pos on {pct(w0)} of the paired runs with the ideal actuator and on "
+                   f"{pct(w)} with saturation.")
     return out
 
 
 # --------------------------------------------------------------------------------------------
 # The section
 # --------------------------------------------------------------------------------------------
-
-
-def _md_table(df: pd.DataFrame) -> str:
-    cols = list(df.columns)
-    lines = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
-    for row in df.itertuples(index=False):
-        lines.append("| " + " | ".join(str(v) for v in row) + " |")
-    return "\n".join(lines) + "\n"
-
-
-def _g(x: float) -> str:
-    if not np.isfinite(x):
-        return "—"
-    return f"{x:.3g}" if abs(x) < 1e5 else f"{x:.2e}"
 
 
 def experiment_section(path: Path, out_dir: Path) -> str:
@@ -307,11 +150,12 @@ def experiment_section(path: Path, out_dir: Path) -> str:
     cfg = meta.get("config") or {}
     rob = meta.get("robustness") or {}
     name = cfg.get("name") or path.parent.name
+    default = RobotParams()
     tau_max = float(rob.get("saturation_condition", {}).get(
-        "tau_max", (cfg.get("robot", {}).get("plant") or {}).get("tau_max", 20.45)))
-    tol = rob.get("success_tol", 0.05)
+        "tau_max", (cfg.get("robot", {}).get("plant") or {}).get("tau_max", default.tau_max)))
+    tol = rob.get("success_tol", SUCCESS_TOL)
     nom = cfg.get("robot", {}).get("nominal") or {}
-    r_nom, l_nom = float(nom.get("r", 0.135)), float(nom.get("L", 0.33))
+    r_nom, l_nom = float(nom.get("r", default.r)), float(nom.get("L", default.L))
     plant = cfg.get("robot", {}).get("plant") or {}
     # the experiment's name may equal a condition label ("saturated"): say what it tuned with
     tuned = (f"tuned with |τ| ≤ {float(plant.get('tau_max', tau_max)):g} N m"
@@ -357,33 +201,34 @@ def experiment_section(path: Path, out_dir: Path) -> str:
              f"controller's best run (lowest nominal fitness). Success: final e_pos < {tol:g} m "
              f"and no divergence. max |τ| is the *commanded* wheel torque.\n"]
     md = summ.copy()
-    md["condition"] = [_COND[(s, d)] for s, d in zip(md.saturation, md.disturbed, strict=True)]
+    md["condition"] = [CONDITION_LABELS[(s, d)]
+                       for s, d in zip(md.saturation, md.disturbed, strict=True)]
     md = md[["controller", "condition", "n", "success_rate", "success_rate_all_runs",
              "diverged_rate", "median_rms_e_pos", "p90_rms_e_pos", "median_max_abs_tau"]]
-    md = md.assign(**{c: md[c].map(_pct) for c in ("success_rate", "success_rate_all_runs",
-                                                    "diverged_rate")},
-                   **{c: md[c].map(_g) for c in ("median_rms_e_pos", "p90_rms_e_pos",
-                                                 "median_max_abs_tau")})
+    md = md.assign(**{c: md[c].map(pct) for c in ("success_rate", "success_rate_all_runs",
+                                                   "diverged_rate")},
+                   **{c: md[c].map(short) for c in ("median_rms_e_pos", "p90_rms_e_pos",
+                                                    "median_max_abs_tau")})
     md.columns = ["controller", "condition", "samples", "success", "success (all runs)",
                   "diverged", "median RMS e_pos [m]", "p90 RMS e_pos [m]",
-                  "median max \\|τ\\| [N m]"]
-    lines.append(_md_table(md))
+                  "median max |τ| [N m]"]
+    lines.append(md_table(md))
     lines.append(f"CSV: [tables/{stem}_summary.csv](tables/{stem}_summary.csv), per scenario: "
                  f"[tables/{stem}_scenarios.csv](tables/{stem}_scenarios.csv)\n")
 
     figs = [
-        (_boxes(best, "rms_e_pos", "RMS e_pos [m]",
+        (boxes(best, "rms_e_pos", "RMS e_pos [m]",
                 f"{exp_title}: RMS position error over {n_draws} perturbed robots x scenarios",
                 fig_dir / f"{stem}_rms_e_pos.png"),
          "RMS e_pos over the draws, per scenario and controller (best run), for the four "
          "conditions"),
-        (_boxes(best, "max_abs_tau", "max |τ| commanded [N m]",
+        (boxes(best, "max_abs_tau", "max |τ| commanded [N m]",
                 f"{exp_title}: peak commanded wheel torque over the draws",
                 fig_dir / f"{stem}_max_tau.png", hline=tau_max,
                 hlabel=f"τ_max = {tau_max:g} N m", ymax=1e9),
          "Peak commanded wheel torque over the draws (dashed: the actuator limit; "
          "'k ↑': k runs above the top of the axis, 10^9 N m)"),
-        (_success_bars(summ, f"{exp_title}\nsuccess rate per evaluation condition (final "
+        (success_bars(summ, f"{exp_title}\nsuccess rate per evaluation condition (final "
                              f"e_pos < {tol:g} m, no divergence)",
                        fig_dir / f"{stem}_success.png"),
          "Success rate per controller and condition"),

@@ -1,0 +1,29 @@
+"""Build the report: report/README.md with tables (each also as CSV) and PNG figures.
+
+Reads the tune results under --results (results/<experiment>/{runs,generations,evaluations,
+metrics,trajectories}.parquet). When the main experiment (--config, the thesis's by default)
+has no results there yet, it first tunes it (pipeline.tune.tune_experiment into --results),
+unless --no-tune is given. The main experiment's best AFSMC run fills the tracking table; every
+experiment found is reported in the GA, feasibility and figure sections.
+
+Beside the GA results, the report re-simulates the thesis's own gains (Tables 5.1, 5.2) and the
+tuned gains on the experiment's scenarios, sets the numbers the thesis reports (SPEC §10) against
+them, checks the torques against tau_max (Table 3.1), and measures the effect of every place where
+the project had to decide something the thesis leaves open (SPEC §2, §3, §5, §6, §9).
+
+The report is built in a temporary folder next to --out and renamed into place at the end, so an
+error never leaves a half-written report.
+
+example:
+  twmr report --results results --out report
+
+Layout of the package: build (the whole report), results (reading the tune tables), thesis (the
+thesis's reported numbers), markdown (the one formatter and the document), simulations (what the
+report simulates itself), divergence (which statistics a diverged run sets), sections/ (one
+module per section), figures/ (one function per figure), command (the CLI's arguments).
+"""
+
+from .build import TABLES, build_report
+from .command import add_arguments, run
+
+__all__ = ["TABLES", "add_arguments", "build_report", "run"]

@@ -1,0 +1,257 @@
+"""Building the whole report: read every result set, simulate what the report needs, write the
+sections in order, and put the folder in place atomically.
+
+The report is built in a temporary folder next to ``out`` and renamed into place at the end, so
+an error never leaves a half-written report.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import sys
+import tempfile
+from dataclasses import replace
+from pathlib import Path
+
+import pandas as pd
+
+from twmr_core import THESIS_GAINS
+
+from ..config import load_experiment
+from ..errors import UserError
+from ..tune import summary, tune_experiment
+from .markdown import Document
+from .results import (
+    ResultSet,
+    Setup,
+    best_run,
+    find_result_sets,
+    labelled_runs,
+    load_results,
+    run_genes,
+    run_metrics,
+)
+from .sections import robustness
+from .sections.feasibility import section_feasibility, section_saturation
+from .sections.figures import section_figures
+from .sections.notes import section_notes
+from .sections.overview import headline, headline_md, intro
+from .sections.tracking import section_tracking
+from .sections.tuning import section_controllers, section_gains
+from .simulations import check_reproduced, log_frame, simulate_set
+
+DEFAULT_CONFIG = "experiments/thesis.toml"
+TABLES = ("gains", "tracking", "controllers", "controllers_best_run", "feasibility",
+          "saturation", "notes_filter", "notes_d", "notes_bounds", "notes_smc")
+
+
+def build_report(results: Path, out: Path, log=print, main: str | None = None) -> Path:
+    """Write the whole report into ``out`` (replaced atomically-ish: built aside, then renamed).
+
+    Parameters
+    ----------
+    results : folder with one subfolder per experiment
+    out : the report folder
+    log : callable taking one str, for progress
+    main : name of the main experiment (default: 'thesis'); see :func:`primary`
+
+    Returns
+    -------
+    Path — ``out``
+    """
+    results, out = Path(results), Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    try:
+        _write(results, tmp, log, main)
+        _swap(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out
+
+
+def prepare_results(results: Path, config: str, n_jobs: int = 2, tune: bool = True
+                    ) -> str | None:
+    """Make sure ``results`` holds something to report: tune ``config`` into it first when it
+    holds no results for that experiment (unless ``tune`` is False).
+
+    Parameters
+    ----------
+    results : the results root
+    config : path of the main experiment's TOML file (need not exist when results exist)
+    n_jobs : workers of that tune run
+    tune : False: never tune, report what ``results`` holds
+
+    Returns
+    -------
+    str or None — the main experiment's name (None when ``config`` does not exist)
+
+    Raises
+    ------
+    UserError — nothing to report and nothing to tune it from
+    """
+    found = find_result_sets(results)
+    name = load_experiment(config).name if Path(config).exists() else None
+    missing = name is not None and not (results / name / "runs.parquet").exists()
+    if found and not missing:
+        return name
+    if not tune:
+        if not found:
+            raise UserError(f"no tune results under {results} (no */runs.parquet): run "
+                            "twmr tune first, or drop --no-tune")
+        print(f"twmr report: {results / name} has no results (--no-tune): reporting "
+              f"{', '.join(p.name for p in found)} only", file=sys.stderr)
+        return name
+    if name is None:
+        raise UserError(f"no results under {results} and no experiment file {config} to "
+                        "tune them from (give --config FILE or run twmr tune first)")
+    print(f"twmr report: no results under {results}; running twmr tune --config {config} "
+          f"--out {results} first", file=sys.stderr)
+    print(summary(tune_experiment(load_experiment(config), results, n_jobs=n_jobs)))
+    if not find_result_sets(results):
+        raise UserError(f"twmr tune wrote no results under {results}")
+    return name
+
+
+def primary(result_sets: list[ResultSet], main: str | None = None
+            ) -> tuple[ResultSet | None, str]:
+    """The result set and controller whose tuned gains the tracking table shows: the main
+    experiment (default: named like the default config) if present, else the first; AFSMC (the
+    thesis's controller) if it was tuned there, else the first controller."""
+    if not result_sets:
+        return None, "afsmc"
+    main = main or Path(DEFAULT_CONFIG).stem
+    rs = next((e for e in result_sets if e.name == main), result_sets[0])
+    ctrls = list(dict.fromkeys(rs.runs["controller"]))
+    return rs, ("afsmc" if "afsmc" in ctrls else ctrls[0])
+
+
+def _swap(tmp: Path, out: Path):
+    if out.exists():
+        old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
+        os.replace(out, old / out.name)
+        os.replace(tmp, out)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        os.replace(tmp, out)
+
+
+def _reproduce_best(rs: ResultSet, ctrl: str, setup: Setup) -> tuple[pd.Series, dict, dict]:
+    """The best run of ``ctrl`` in ``rs``, its metrics.parquet rows {scenario: row} and its
+    gains re-simulated on ``setup`` {scenario: SimResult}, checked against those rows."""
+    best = best_run(rs, ctrl)
+    stored = {r["scenario"]: r for _, r in run_metrics(rs, best["run_id"]).iterrows()}
+    res = simulate_set(ctrl, run_genes(best), setup)
+    check_reproduced(res, stored)
+    return best, stored, res
+
+
+def _tuned_rows(result_sets: list[ResultSet]) -> list[dict]:
+    """The feasibility rows of every tuned run, from metrics.parquet."""
+    rows = []
+    for rs in result_sets:
+        for _, run in rs.runs.iterrows():
+            for _, m in run_metrics(rs, run["run_id"]).iterrows():
+                rows.append({"gains": f"tuned, seed {run['seed']}"
+                             + (f" ({rs.name})" if len(result_sets) > 1 else ""),
+                             "controller": run["controller"], "scenario": m["scenario"],
+                             "plant limits τ": rs.setup.plant.saturation,
+                             "peak |τ| [N m]": float(m["max_abs_tau"]),
+                             "saturated share": float(m["saturated_samples"])
+                             / max(float(m["n_samples"]), 1.0),
+                             "diverged": bool(m["diverged"])})
+    return rows
+
+
+def _write(results: Path, out: Path, log, main: str | None):
+    (out / "figures").mkdir(parents=True)
+    (out / "data").mkdir()
+    result_sets = [load_results(p) for p in find_result_sets(results)]
+    first, ctrl = primary(result_sets, main)
+    if first is not None:  # the main experiment first in every table and figure
+        result_sets = [first] + [e for e in result_sets if e is not first]
+    setup = first.setup if first else Setup.from_config(None)
+    doc = Document(out)
+
+    log("report: simulating the thesis's gains")
+    thesis_af = simulate_set("afsmc", THESIS_GAINS["afsmc"], setup)
+    thesis_smc = simulate_set("smc", THESIS_GAINS["smc"], setup)
+    thesis_main = thesis_af if ctrl == "afsmc" else thesis_smc
+    pd.concat([log_frame(thesis_af, "Table 5.2 afsmc"), log_frame(thesis_smc, "Table 5.1 smc")],
+              ignore_index=True).to_parquet(out / "data" / "thesis_gains_trajectories.parquet")
+
+    tuned_metrics = tuned_res = tuned_gains = None
+    tuned_label = f"tuned {ctrl.upper()}"
+    if first is not None:
+        log("report: re-simulating the tuned gains")
+        best, tuned_metrics, tuned_res = _reproduce_best(first, ctrl, setup)
+        tuned_gains = run_genes(best)
+        tuned_label = f"tuned {ctrl.upper()} (best seed, {best['seed']})"
+    # the same controller tuned by the other experiments (e.g. with saturation), for the figures
+    others = []
+    names = [sc.name for sc in setup.scenarios]
+    for rs in result_sets:
+        if (rs is first or ctrl not in set(rs.runs["controller"])
+                or [sc.name for sc in rs.setup.scenarios] != names):
+            continue
+        b, _, res = _reproduce_best(rs, ctrl, rs.setup)
+        others.append((f"tuned {ctrl.upper()}, {rs.name} (seed {b['seed']})", res))
+
+    runs = labelled_runs(result_sets) if result_sets else None
+    thesis_fitness = {}  # {label: (fitness, diverged)}
+    if runs is not None:
+        for label, sub in runs.groupby("label", sort=False):
+            rs = next(e for e in result_sets if e.name == sub["_exp"].iloc[0])
+            c = sub["controller"].iloc[0]
+            if c in THESIS_GAINS:
+                thesis_fitness[label] = rs.setup.fitness(c, THESIS_GAINS[c])
+
+    rob_tables = robustness.find_tables(results)
+    doc.h(1, "twmr report: the thesis's AFSMC/SMC comparison, reproduced")
+    doc.p(intro(results, result_sets, setup, bool(rob_tables)))
+    headline(doc, setup, thesis_main, tuned_metrics, tuned_label, ctrl, runs, thesis_fitness)
+    if runs is not None:
+        section_gains(doc, runs)
+    else:
+        doc.h(2, "1. Gains (Tables 5.1, 5.2)")
+        doc.p(f"No tune results under {results}: only the thesis's gains are shown below.")
+    section_tracking(doc, setup, thesis_main, tuned_metrics, tuned_label, ctrl)
+    if runs is not None:
+        section_controllers(doc, result_sets, runs, thesis_fitness)
+
+    # the thesis's gains as the thesis ran them: ideal actuators
+    ideal = {"saturation": False, "motor": False}
+    if setup.plant.saturation or setup.plant.motor:
+        ideal_setup = replace(setup, scenarios=tuple(
+            replace(sc, plant=sc.plant.replace(**ideal)) for sc in setup.scenarios))
+        sets = [("Table 5.2", "afsmc", simulate_set("afsmc", THESIS_GAINS["afsmc"], ideal_setup)),
+                ("Table 5.1", "smc", simulate_set("smc", THESIS_GAINS["smc"], ideal_setup))]
+    else:
+        sets = [("Table 5.2", "afsmc", thesis_af), ("Table 5.1", "smc", thesis_smc)]
+    section_feasibility(doc, setup, sets, _tuned_rows(result_sets))
+    sat_sets = [("Table 5.2", "afsmc", THESIS_GAINS["afsmc"])]
+    if tuned_gains is not None:
+        sat_sets.append((tuned_label, ctrl, tuned_gains))
+    section_saturation(doc, setup, sat_sets)
+
+    log("report: measuring the reproduction notes")
+    section_notes(doc, setup, thesis_af, result_sets)
+
+    log("report: drawing the figures")
+    if tuned_res is not None:
+        others.insert(0, (tuned_label, tuned_res))
+    section_figures(doc, setup, ctrl, thesis_main, others, result_sets, runs, thesis_fitness,
+                    setup.plant.tau_max)
+    if rob_tables:
+        doc.h(2, "7. Robustness")
+        doc.p(robustness.robustness_section(results, doc.out))
+        doc.figures += [p.relative_to(doc.out).as_posix()
+                        for p in sorted((doc.out / "figures").glob("*.png"))
+                        if p.relative_to(doc.out).as_posix() not in doc.figures]
+    (out / "README.md").write_text(doc.text(), encoding="utf-8")
+    (out / "headline.md").write_text(headline_md(doc), encoding="utf-8")
+    n_csv = len(list((out / "tables").glob("*.csv")))
+    n_png = len(list((out / "figures").glob("*.png")))
+    log(f"report: {n_csv} tables (CSV), {n_png} figures (PNG)")

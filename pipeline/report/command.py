@@ -1,0 +1,33 @@
+"""`twmr report`'s arguments and its run: argparse only; the work is in :mod:`.build`."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from ..errors import UserError
+from .build import DEFAULT_CONFIG, build_report, prepare_results
+
+
+def add_arguments(p):
+    p.add_argument("--results", default="results",
+                   help="folder of the tune results, one subfolder per experiment "
+                        "(default: results)")
+    p.add_argument("--out", default="report", help="output folder (default: report)")
+    p.add_argument("--config", default=DEFAULT_CONFIG,
+                   help=f"the main experiment: tuned first when --results has no results for "
+                        f"it (default: {DEFAULT_CONFIG})")
+    p.add_argument("--n-jobs", type=int, default=2,
+                   help="workers for that tune run (default: 2)")
+    p.add_argument("--no-tune", action="store_true",
+                   help="never tune: report what --results holds (fail if it holds nothing)")
+
+
+def run(args) -> int:
+    results, out = Path(args.results), Path(args.out)
+    if out.resolve() == results.resolve():
+        raise UserError("--out must differ from --results")
+    name = prepare_results(results, args.config, args.n_jobs, tune=not args.no_tune)
+    build_report(results, out, log=lambda s: print(s, file=sys.stderr), main=name)
+    print(f"wrote {out / 'README.md'}")
+    return 0

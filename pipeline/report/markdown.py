@@ -1,0 +1,151 @@
+"""The report's Markdown: how a number is printed, one table formatter, and the document being
+built (its parts, tables written beside it as CSV, and figures)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+
+def fmt(v, digits: int = 4) -> str:
+    """A number as the Markdown tables show it: 4 significant digits, '—' for missing, 'n/s'
+    (not settled) for NaN."""
+    if v is None or (isinstance(v, str) and not v):
+        return "—"
+    if isinstance(v, str):
+        return v
+    if isinstance(v, (bool, np.bool_)):
+        return "yes" if v else "no"
+    v = float(v)
+    if math.isnan(v):
+        return "n/s"
+    if math.isinf(v):
+        return "∞"
+    if v == 0:
+        return "0"
+    if abs(v) >= 1e6 or abs(v) < 1e-4:
+        return f"{v:.{digits - 1}e}"
+    if abs(v) >= 10 ** digits:
+        return f"{v:.0f}"
+    return f"{v:.{digits}g}"
+
+
+def fmt_fitness(v, diverged: bool) -> str:
+    """A fitness; one that holds a divergence penalty (``diverged``: the tables' flag) says so
+    instead of showing a huge number as if it were a tracking error."""
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "—"
+    if diverged:
+        return f"{fmt(v, 2)} (≥ penalty)"
+    return fmt(v)
+
+
+def na_missing(v) -> str:
+    """:func:`fmt`, but '—' (not 'n/s') for a missing or NaN value."""
+    return "—" if v is None or (isinstance(v, float) and math.isnan(v)) else fmt(v)
+
+
+def int_or_dash(v) -> str:
+    """An integer count, '—' for a missing or NaN value."""
+    return "—" if v is None or (isinstance(v, float) and math.isnan(v)) else str(int(v))
+
+
+def pct(x: float) -> str:
+    """A rate as a percentage; never rounds a failure away (0.9988 is 99.9 %, not 100 %)."""
+    if not np.isfinite(x):
+        return "n/a"
+    if 0 < x < 1:
+        return f"{100 * x:.1f} %" if 0.001 <= x <= 0.999 else f"{100 * x:.2f} %"
+    return f"{100 * x:.0f} %"
+
+
+def short(x: float) -> str:
+    """3 significant digits (exponent from 1e5 on), '—' for a non-finite value."""
+    if not np.isfinite(x):
+        return "—"
+    return f"{x:.3g}" if abs(x) < 1e5 else f"{x:.2e}"
+
+
+def md_table(df: pd.DataFrame, formats: dict | None = None) -> str:
+    """A DataFrame as a GitHub Markdown table (numbers through :func:`fmt`, '|' escaped).
+
+    Parameters
+    ----------
+    df : the table; its column names are the header
+    formats : {column: callable value -> str}, overriding :func:`fmt` for those columns
+    """
+    formats = formats or {}
+    cols = list(df.columns)
+
+    def cell(v, f):
+        if f is not None:
+            text = f(v)
+        elif isinstance(v, (bool, np.bool_)):
+            text = fmt(bool(v))
+        elif isinstance(v, (int, np.integer)):
+            text = str(int(v))
+        elif isinstance(v, (float, np.floating)):
+            text = fmt(v)
+        elif v is None:
+            text = "—"
+        else:
+            text = str(v)
+        return text.replace("|", "\\|")
+
+    lines = ["| " + " | ".join(str(c).replace("|", "\\|") for c in cols) + " |",
+             "|" + "|".join("---" for _ in cols) + "|"]
+    columns = [df[c].tolist() for c in cols]
+    for i in range(len(df)):
+        lines.append("| " + " | ".join(cell(columns[j][i], formats.get(c))
+                                       for j, c in enumerate(cols)) + " |")
+    return "\n".join(lines) + "\n"
+
+
+@dataclass
+class Document:
+    """What the report collects before it is written: Markdown parts, tables, figures.
+
+    Attributes
+    ----------
+    out : Path — the report folder; tables go to ``tables/<name>.csv``, figures to ``figures/``
+    parts : list of str — the Markdown blocks, joined by blank lines in :meth:`text`
+    tables : {name: DataFrame} — every table written
+    figures : list of str — every figure's path relative to ``out``
+    headline_md : str — the headline table, also written to headline.md
+    """
+
+    out: Path
+    parts: list = field(default_factory=list)
+    tables: dict = field(default_factory=dict)
+    figures: list = field(default_factory=list)
+    headline_md: str = ""
+
+    def h(self, level: int, text: str):
+        self.parts.append(f"{'#' * level} {text}\n")
+
+    def p(self, text: str):
+        self.parts.append(text.strip() + "\n")
+
+    def table(self, name: str, df: pd.DataFrame, md: pd.DataFrame | None = None,
+              formats: dict | None = None, caption: str | None = None):
+        """Add a table: ``df`` goes to tables/<name>.csv, ``md`` (default ``df``) to the page."""
+        path = self.out / "tables" / f"{name}.csv"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        df.to_csv(path, index=False)
+        self.tables[name] = df
+        if caption:
+            self.p(caption)
+        self.parts.append(md_table(df if md is None else md, formats))
+        self.p(f"CSV: [tables/{name}.csv](tables/{name}.csv)")
+
+    def figure(self, path: Path, caption: str):
+        rel = Path(path).relative_to(self.out).as_posix()
+        self.figures.append(rel)
+        self.p(f"![{caption}]({rel})\n\n*{caption}*")
+
+    def text(self) -> str:
+        return "\n".join(self.parts)

@@ -1,0 +1,202 @@
+"""Reading the tune results: one :class:`ResultSet` per experiment folder, and the setup the
+experiment simulates with, rebuilt from the config stored in its tables."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from twmr_core import GENE_NAMES, ControllerOptions, RobotParams, evaluate_batch
+from twmr_core.metrics import METRIC_NAMES
+
+from ..config import experiment_from_dict
+from ..errors import UserError
+from ..storage import read_meta
+
+CONTROLLER_ORDER = ("afsmc", "smc", "kanayama")  # the order of every per-controller listing
+_DIVERGED = METRIC_NAMES.index("diverged")
+
+
+@dataclass
+class Setup:
+    """How an experiment simulates, rebuilt from its stored config (pipeline.config).
+
+    Attributes
+    ----------
+    config : pipeline.config.Experiment — the validated experiment
+    scenarios : tuple of Scenario — its nominal scenario set (plant, disturbance and noise as
+        configured): the scenarios metrics.parquet and trajectories.parquet describe
+    nominal : RobotParams — the controller's model
+    options : ControllerOptions
+    bounds : dict — {controller: {gene: (lo, hi)}} of the GA
+    """
+
+    config: object
+    scenarios: tuple = ()
+    nominal: RobotParams = field(default_factory=RobotParams)
+    options: ControllerOptions = field(default_factory=ControllerOptions)
+    bounds: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_config(cls, config: dict | None, source: str = "<results>") -> Setup:
+        exp = experiment_from_dict(dict(config or {"name": "thesis"}), source)
+        bounds = {c: {g: (lo, hi) for g, lo, hi in b} for c, b in exp.bounds}
+        return cls(exp, tuple(exp.nominal_scenarios()), exp.nominal, exp.options, bounds)
+
+    @property
+    def plant(self) -> RobotParams:
+        return self.config.plant
+
+    def fitness(self, controller: str, gains) -> tuple[float, bool]:
+        """The GA's fitness of one gain vector (the experiment's metric, weights, penalty) and
+        whether a run behind it diverged (the kernel's flag)."""
+        met = evaluate_batch(controller, np.atleast_2d(gains), self.config.fitness_scenarios(),
+                             self.nominal, self.options)
+        return float(self.config.aggregate(met)[0]), bool((met[0, :, _DIVERGED] != 0).any())
+
+
+@dataclass
+class ResultSet:
+    """The tables of one experiment folder (the finished runs only).
+
+    Attributes
+    ----------
+    name : str — the folder's name (the experiment's)
+    path : Path
+    config : dict — the stored, fully defaulted config
+    runs : DataFrame — runs.parquet, finished runs, with a column ``best_diverged`` (bool: the
+        run's best individual diverged on a fitness scenario, from evaluations.parquet)
+    generations, metrics : DataFrame — generations.parquet, metrics.parquet
+    setup : Setup
+    left_out : list of str — runs left out (unfinished, or asked for and never run)
+    diverged_flags : Series — diverged (bool) indexed by (run_id, fitness) of every evaluation
+    """
+
+    name: str
+    path: Path
+    config: dict
+    runs: pd.DataFrame
+    generations: pd.DataFrame
+    metrics: pd.DataFrame
+    setup: Setup
+    left_out: list = field(default_factory=list)
+    diverged_flags: pd.Series = field(default_factory=lambda: pd.Series(dtype=bool))
+
+    def diverged(self, run_ids, fitness) -> np.ndarray:
+        """The diverged flag of the evaluations with these (run_id, fitness) values.
+
+        Raises
+        ------
+        UserError — when a pair is not in evaluations.parquet (tables of different runs)
+        """
+        idx = pd.MultiIndex.from_arrays([np.asarray(run_ids, dtype=object),
+                                         np.asarray(fitness, dtype=float)])
+        out = self.diverged_flags.reindex(idx)
+        if out.isna().any():
+            raise UserError(f"{self.path / 'evaluations.parquet'} does not hold the fitness of "
+                            "every run's best individual: the tables come from different runs")
+        return out.to_numpy(dtype=bool)
+
+
+def find_result_sets(results: Path) -> list[Path]:
+    """The experiment folders under ``results`` that hold a runs.parquet."""
+    if not results.is_dir():
+        return []
+    return sorted(p.parent for p in results.glob("*/runs.parquet"))
+
+
+def load_results(path: Path) -> ResultSet:
+    """Read an experiment's tables and rebuild its setup from the stored config.
+
+    Only finished runs with metrics on every scenario are kept (a tune still running, or one
+    interrupted, leaves others); the ones left out are listed in ``ResultSet.left_out``.
+    trajectories.parquet must exist but is not read: the report re-simulates the best runs
+    and checks them against metrics.parquet. Of evaluations.parquet only the diverged flags
+    are read.
+    """
+    tables = {}
+    for name in ("runs", "generations", "metrics", "trajectories", "evaluations"):
+        f = path / f"{name}.parquet"
+        if not f.exists():
+            raise UserError(f"{f} is missing: the experiment {path.name!r} is incomplete "
+                            "(re-run twmr tune)")
+        if name == "evaluations":
+            ev = pd.read_parquet(f, columns=["run_id", "fitness", "diverged"])
+            flags = ev.groupby(["run_id", "fitness"])["diverged"].any()
+        elif name != "trajectories":
+            tables[name] = pd.read_parquet(f)
+    config = read_meta(path / "runs.parquet").get("config")
+    if not config:
+        raise UserError(f"{path / 'runs.parquet'} holds no experiment config in its metadata")
+    try:
+        setup = Setup.from_config(config, str(path / "runs.parquet"))
+    except ValueError as exc:
+        raise UserError(f"cannot rebuild the experiment of {path.name!r}: {exc}") from None
+    runs, met = tables["runs"], tables["metrics"]
+    n_scen = met.groupby("run_id")["scenario"].nunique()
+    complete = set(n_scen[n_scen == len(setup.scenarios)].index) & set(
+        tables["generations"]["run_id"])
+    keep = runs["run_id"].isin(complete)
+    if "finished" in runs:
+        keep &= runs["finished"].astype(bool)
+    left_out = runs.loc[~keep, "run_id"].tolist()
+    # runs the config asks for that the tables do not hold at all (a batch killed before them)
+    present = set(runs["run_id"])
+    left_out += [f"{c}-s{sd} (never run)" for c in config.get("controllers", [])
+                 for sd in config.get("seeds", []) if f"{c}-s{sd}" not in present]
+    tables["runs"] = runs[keep].reset_index(drop=True)
+    if tables["runs"].empty:
+        raise UserError(f"the experiment {path.name!r} has no finished run yet "
+                        f"({len(left_out)} unfinished)")
+    rs = ResultSet(path.name, path, config, setup=setup, left_out=left_out,
+                   diverged_flags=flags, **tables)
+    rs.runs["best_diverged"] = rs.diverged(rs.runs["run_id"], rs.runs["best_fitness"])
+    return rs
+
+
+def best_run(rs: ResultSet, controller: str) -> pd.Series:
+    """The run of ``controller`` with the lowest best fitness."""
+    runs = rs.runs[rs.runs["controller"] == controller]
+    return runs.loc[runs["best_fitness"].idxmin()]
+
+
+def run_genes(run: pd.Series) -> np.ndarray:
+    """The best genes of a run, in GENE_NAMES order."""
+    return run[list(GENE_NAMES[run["controller"]])].to_numpy(dtype=float)
+
+
+def run_metrics(rs: ResultSet, run_id) -> pd.DataFrame:
+    """metrics.parquet rows of one run, in the experiment's scenario order."""
+    met = rs.metrics[rs.metrics["run_id"] == run_id]
+    order = {sc.name: i for i, sc in enumerate(rs.setup.scenarios)}
+    return met.sort_values("scenario", key=lambda s: s.map(order)).reset_index(drop=True)
+
+
+def labelled_runs(result_sets: list[ResultSet]) -> pd.DataFrame:
+    """All runs with a 'label' column: the controller, or 'controller (experiment)' when a
+    controller was tuned by more than one experiment; '_exp' holds the experiment's name."""
+    frames = []
+    for rs in result_sets:
+        r = rs.runs.copy()
+        r["_exp"] = rs.name
+        frames.append(r)
+    runs = pd.concat(frames, ignore_index=True)
+    # experiment (main first) then controller in a fixed order, everywhere the runs are shown
+    exp_order = {e.name: i for i, e in enumerate(result_sets)}
+    ctrl_order = {c: i for i, c in enumerate(CONTROLLER_ORDER)}
+    runs = runs.iloc[np.lexsort((runs["seed"].to_numpy(),
+                                 runs["controller"].map(lambda c: ctrl_order.get(c, 99)),
+                                 runs["_exp"].map(exp_order)))].reset_index(drop=True)
+    n_exp = runs.groupby("controller")["_exp"].nunique()
+    runs["label"] = [c if n_exp[c] == 1 else f"{c} ({e})"
+                     for c, e in zip(runs["controller"], runs["_exp"], strict=True)]
+    return runs
+
+
+def panel_titles(runs: pd.DataFrame) -> dict:
+    """{label: 'CONTROLLER, experiment NAME'} for the figures' panels and ticks."""
+    return {lab: f"{c.upper()}, experiment {e}" for lab, c, e in
+            zip(runs["label"], runs["controller"], runs["_exp"], strict=True)}

@@ -1,0 +1,102 @@
+"""Section 4: the peak wheel torque each gain set needs against tau_max, and what is left of
+the tracking when the plant enforces the limit."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pandas as pd
+
+from ..markdown import Document, fmt
+from ..results import Setup
+from ..simulations import simulate_set
+
+
+def section_feasibility(doc: Document, setup: Setup, sets: list[tuple[str, str, object]],
+                        tuned_rows: list[dict]):
+    """Table 4: the peak wheel torque each gain set needs against tau_max.
+
+    Parameters
+    ----------
+    sets : [(label, controller, {scenario: SimResult})] — runs simulated here, on ``setup``
+    tuned_rows : [{gains, controller, scenario, plant limits τ, peak |τ| [N m], saturated share,
+        diverged}] — from metrics.parquet
+    """
+    tau_max = setup.plant.tau_max
+    rows = []
+    for label, ctrl, res in sets:
+        for name, r in res.items():
+            m = r.metrics
+            rows.append({"gains": label, "controller": ctrl, "scenario": name,
+                         "plant limits τ": bool(r.params["plant"]["saturation"]),
+                         "peak |τ| [N m]": m["max_abs_tau"],
+                         "saturated share": m["saturated_samples"] / max(m["n_samples"], 1),
+                         "diverged": bool(m["diverged"])})
+    rows += tuned_rows
+    df = pd.DataFrame(rows)
+    df["peak / τ_max"] = df["peak |τ| [N m]"] / tau_max
+    df["feasible"] = df["peak |τ| [N m]"] <= tau_max
+    doc.h(2, "4. Feasibility: peak wheel torque against τ_max")
+    nfeas = int(df["feasible"].sum())
+    t52 = df.loc[(df["gains"] == "Table 5.2") & ~df["diverged"], "peak / τ_max"]
+    tuned = df.loc[df["gains"].str.startswith("tuned") & ~df["diverged"], "peak / τ_max"]
+    txt = (f"Table 3.1 limits each wheel to τ_max = {tau_max:g} N m (4 A through the gear); the "
+           f"thesis reports no torque. {nfeas} of the {len(df)} runs below stay within τ_max. ")
+    if len(t52):
+        txt += (f"The Table 5.2 gains ask for {fmt(t52.min())}–{fmt(t52.max())} × τ_max on "
+                f"these scenarios")
+        if t52.min() > 1:
+            txt += (f": with m = {setup.nominal.m:g} kg the responses behind Tables 5.3–5.6 "
+                    f"need far more torque than the thesis's motors give (section 4.1 shows what "
+                    f"is left of them under the limit)")
+        txt += ". "
+    if len(tuned):
+        txt += (f"The tuned runs ask for {fmt(tuned.median())} × τ_max (median over runs and "
+                f"scenarios; range {fmt(tuned.min())}–{fmt(tuned.max())}).")
+    doc.p(txt)
+    doc.p("peak |τ| is the larger *commanded* wheel torque (before any limit), what the control "
+          "law asks for. Where the plant limits τ, the applied torque is clipped to τ_max and the "
+          "cell also gives the share of samples at the limit. 'div.': the run diverged; the "
+          "number is its last finite demand.")
+
+    def cell(v, d, lim, sh):
+        text = fmt(v) + (" (div.)" if d else "")
+        return text + (f" ({sh:.0%} sat.)" if lim and not d else "")
+
+    cells = df.assign(cell=[cell(*a) for a in zip(df["peak |τ| [N m]"], df["diverged"],
+                                                  df["plant limits τ"], df["saturated share"],
+                                                  strict=True)])
+    pivot = cells.pivot(index=["gains", "controller", "plant limits τ"], columns="scenario",
+                        values="cell")
+    order = list(dict.fromkeys(df["scenario"]))
+    keys = list(dict.fromkeys(zip(df["gains"], df["controller"], df["plant limits τ"],
+                                  strict=True)))
+    pivot = pivot.loc[keys, order].reset_index()
+    pivot.columns.name = None
+    doc.table("feasibility", df, pivot)
+
+
+def section_saturation(doc: Document, setup: Setup, gain_sets: list[tuple[str, str, object]]):
+    """With the torque limit switched on in the plant: how much tracking is left."""
+    tau_max = setup.plant.tau_max
+    rows = []
+    for label, ctrl, gains in gain_sets:
+        for aw in ("none", "clamp"):
+            opts = replace(setup.options, anti_windup=aw)
+            res = simulate_set(ctrl, gains, setup, options=opts,
+                               plant_changes={"saturation": True, "tau_max": tau_max})
+            for name, r in res.items():
+                rows.append({"gains": label, "anti-windup": aw, "scenario": name,
+                             "RMS e_pos [m]": r.metrics["rms_e_pos"],
+                             "final e_pos [m]": r.metrics["final_e_pos"],
+                             "ITAE": r.metrics["itae"],
+                             "saturated share": r.metrics["saturated_samples"]
+                             / max(r.metrics["n_samples"], 1),
+                             "diverged": bool(r.metrics["diverged"])})
+    df = pd.DataFrame(rows)
+    doc.h(3, "4.1 The same gains with the torque limit in the plant")
+    doc.p(f"Measured effect of the limit: the gains with |τ| ≤ {tau_max:g} N m enforced "
+          f"in the plant, without anti-windup and with conditional integration ('clamp'). "
+          f"'saturated share': samples with a wheel at the limit.")
+    doc.table("saturation", df)
+

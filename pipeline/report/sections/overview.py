@@ -1,0 +1,104 @@
+"""The top of the report: what it was built from, and the headline table."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ...storage import read_meta
+from ..divergence import quantile_diverged
+from ..markdown import Document, fmt_fitness, md_table, na_missing
+from ..results import ResultSet, Setup
+from ..thesis import table_no, thesis_reported
+
+
+def plant_text(setup: Setup) -> str:
+    """The plant's actuator in words, for table captions."""
+    pl = setup.plant
+    if not (pl.saturation or pl.motor):
+        return "ideal actuators (no torque limit, as in the thesis)"
+    parts = []
+    if pl.saturation:
+        parts.append(f"|τ| ≤ τ_max = {pl.tau_max:g} N m")
+    if pl.motor:
+        parts.append("DC motor model")
+    return (" and ".join(parts) + f" in the plant (anti-windup: {setup.options.anti_windup})")
+
+
+def intro(results: Path, result_sets: list[ResultSet], setup: Setup,
+          robustness: bool = False) -> str:
+    """The opening paragraph: sources, experiments, scenarios and the contents line."""
+    lines = ["Built by `twmr report` from the tune results under "
+             f"`{results.as_posix()}/`. Every number here is computed from those Parquet files "
+             "or simulated by this project; the thesis's own numbers appear only in the "
+             "columns marked *thesis* (SPEC §10)."]
+    for rs in result_sets:
+        meta = read_meta(rs.path / "runs.parquet")
+        ctrls = ", ".join(dict.fromkeys(rs.runs["controller"]))
+        lines.append(f"- experiment `{rs.name}`: {ctrls}; {rs.runs['seed'].nunique()} seeds; "
+                     f"{plant_text(rs.setup)}; "
+                     f"git commit {meta.get('git_commit') or 'unknown'}"
+                     + (f"; **left out (unfinished or missing): {', '.join(rs.left_out)}**"
+                        if rs.left_out else ""))
+    sc = setup.scenarios
+    plant = "" if result_sets else f"; plant: {plant_text(setup)}"
+    lines.append(f"- scenarios: {'; '.join(s.name for s in sc)} (T = {sc[0].T:g} s, "
+                 f"dt = {sc[0].dt * 1e3:g} ms){plant}")
+    lines.append("- contents: [1 gains](#1-gains-tables-51-52), "
+                 "[2 tracking](#2-tracking-tables-5356), "
+                 "[3 SMC vs AFSMC](#3-smc-against-afsmc-over-seeds), "
+                 "[4 feasibility](#4-feasibility-peak-wheel-torque-against-τ_max), "
+                 "[5 reproduction notes](#5-reproduction-notes), [6 figures](#6-figures)"
+                 + (", [7 robustness](#7-robustness)" if robustness else ""))
+    return "\n".join(lines)
+
+
+def headline(doc: Document, setup: Setup, thesis_runs: dict, tuned_metrics: dict | None,
+             tuned_label: str, ctrl: str, runs: pd.DataFrame | None, thesis_fitness: dict):
+    """The headline: RMS e_pos per scenario (reported, thesis gains, tuned gains), and the
+    median best fitness per controller.
+
+    Parameters
+    ----------
+    thesis_runs : {scenario: SimResult} — the thesis's gains of ``ctrl``, simulated here
+    tuned_metrics : {scenario: metrics.parquet row} of the best tuned run, or None
+    runs : labelled runs (:func:`pipeline.report.results.labelled_runs`), or None
+    thesis_fitness : {label: (fitness, diverged)} of the thesis's gains
+    """
+    rows = []
+    for sc in setup.scenarios:
+        rows.append({"scenario": sc.name,
+                     "thesis reported": na_missing(thesis_reported(sc).get("rms_e_pos")),
+                     f"Table {table_no(ctrl)} gains here": thesis_runs[sc.name]
+                     .metrics["rms_e_pos"],
+                     f"{tuned_label} here": (None if tuned_metrics is None
+                                             else float(tuned_metrics[sc.name]["rms_e_pos"])),
+                     "peak |τ| needed, tuned [N m]": (
+                         None if tuned_metrics is None
+                         else float(tuned_metrics[sc.name]["max_abs_tau"]))})
+    df = pd.DataFrame(rows)
+    doc.h(2, "Headline: RMS e_pos [m] per scenario")
+    md = md_table(df)
+    doc.parts.append(md)
+    doc.headline_md = md
+    if runs is not None:
+        parts = []
+        for label, sub in runs.groupby("label", sort=False):
+            f = sub["best_fitness"].to_numpy(dtype=float)
+            median = fmt_fitness(float(np.median(f)),
+                                 quantile_diverged(f, sub["best_diverged"], 0.5))
+            thesis = fmt_fitness(*thesis_fitness.get(label, (np.nan, False)))
+            parts.append(f"{label}: {median} (thesis gains: {thesis})")
+        doc.p("Median best fitness over seeds: " + "; ".join(parts) + ".")
+
+
+def headline_md(doc: Document) -> str:
+    """The headline table for the project's top-level README.md: its link is relative to the
+    repository root (where it is pasted), not to report/ where this file is written."""
+    return ("<!-- written by `twmr report` to be pasted into the top-level README.md: the link "
+            "below is relative to the repository root, so it does not resolve from report/ "
+            "itself -->\n"
+            "Headline of [report/README.md](report/README.md): RMS position error [m] per "
+            "scenario\n\n" + doc.headline_md)

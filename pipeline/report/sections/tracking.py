@@ -1,0 +1,55 @@
+"""Section 2: the thesis's reported tracking numbers, its gains simulated here, and the best
+tuned gains."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from ..markdown import Document, na_missing
+from ..results import Setup
+from ..thesis import table_no, thesis_reported
+from .overview import plant_text
+
+TRACKING_METRICS = (
+    ("rms_e_x", "RMS e_x", "m"), ("rms_e_y", "RMS e_y", "m"),
+    ("rms_e_theta", "RMS e_θ", "rad"), ("rms_e_pos", "RMS e_pos", "m"),
+    ("peak_e_pos", "peak e_pos", "m"), ("peak_time", "time of peak e_pos", "s"),
+    ("settling_time", "settling time", "s"), ("max_abs_tau", "max |τ|", "N m"),
+)
+
+
+
+def section_tracking(doc: Document, setup: Setup, thesis_runs: dict, tuned: dict | None,
+                     tuned_label: str, controller: str):
+    """Table 2: the thesis's reported numbers, its gains simulated here, tuned gains here."""
+    rows = []
+    for sc in setup.scenarios:
+        rep_vals = thesis_reported(sc)
+        for key, label, unit in TRACKING_METRICS:
+            row = {"scenario": sc.name, "metric": label, "unit": unit, "key": key,
+                   "thesis_reported": rep_vals.get(key, np.nan),
+                   "thesis_gains_here": thesis_runs[sc.name].metrics[key]}
+            row["tuned_gains_here"] = (np.nan if tuned is None
+                                       else float(tuned[sc.name][key]))
+            rows.append(row)
+    df = pd.DataFrame(rows)
+    md = df.drop(columns="key").rename(columns={
+        "thesis_reported": "thesis reported",
+        "thesis_gains_here": f"Table {table_no(controller)} gains, simulated here",
+        "tuned_gains_here": f"{tuned_label}, simulated here"})
+    md["thesis reported"] = [na_missing(v) for v in df["thesis_reported"]]
+    if tuned is None:
+        md[f"{tuned_label}, simulated here"] = "— (no tune results)"
+    T = setup.scenarios[0].T
+    doc.h(2, "2. Tracking (Tables 5.3–5.6)")
+    doc.p(f"{controller.upper()} on each scenario of the experiment (T = {T:g} s, "
+          f"dt = {setup.scenarios[0].dt * 1e3:g} ms; {plant_text(setup)}). "
+          f"*thesis reported*: SPEC §10 / the thesis's tables and text (T = 5 s; '—' where "
+          f"the thesis gives no number); "
+          f"the other two columns are simulated by this project. 'n/s': the error has not "
+          f"settled (2 % of its peak or 1 mm) by the end of the run. max |τ| is the larger "
+          f"commanded wheel torque.")
+    doc.table("tracking", df, md)
+
+

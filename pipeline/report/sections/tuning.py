@@ -1,0 +1,151 @@
+"""Sections 1 and 3: the GA's gains beside the thesis's, and the best fitness of each
+controller over seeds."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from twmr_core import GENE_NAMES, THESIS_GAINS
+from twmr_core.metrics import METRIC_UNITS
+
+from ..divergence import quantile_diverged
+from ..markdown import Document, fmt, fmt_fitness, int_or_dash, na_missing
+from ..results import ResultSet, best_run, panel_titles, run_metrics
+
+
+def section_gains(doc: Document, runs: pd.DataFrame):
+    """Section 1: the thesis's gains beside the GA's best gains over seeds."""
+    rows = []
+    for label, sub in runs.groupby("label", sort=False):
+        ctrl = sub["controller"].iloc[0]
+        best = sub.loc[sub["best_fitness"].idxmin()]
+        thesis = THESIS_GAINS.get(ctrl)
+        for i, g in enumerate(GENE_NAMES[ctrl]):
+            v = sub[g].to_numpy(dtype=float)
+            rows.append({"controller": label, "gene": g,
+                         "thesis": np.nan if thesis is None else thesis[i],
+                         "median": float(np.median(v)), "q25": float(np.quantile(v, 0.25)),
+                         "q75": float(np.quantile(v, 0.75)), "min": float(v.min()),
+                         "max": float(v.max()), "best run": float(best[g]),
+                         "seeds": len(v)})
+    df = pd.DataFrame(rows)
+    md = df.copy()
+    md["IQR"] = [f"{fmt(a)} – {fmt(b)}" for a, b in zip(df["q25"], df["q75"], strict=True)]
+    md["range"] = [f"{fmt(a)} – {fmt(b)}" for a, b in zip(df["min"], df["max"], strict=True)]
+    md = md[["controller", "gene", "thesis", "median", "IQR", "range", "best run"]]
+    md = md.rename(columns={"thesis": "thesis (Table 5.1/5.2)", "median": "GA median"})
+    doc.h(2, "1. Gains (Tables 5.1, 5.2)")
+    n = runs.groupby("label", sort=False)["seed"].nunique()
+    doc.p("The thesis's gains beside the GA's best gains: median, interquartile range and "
+          "range over the seeds (" + ", ".join(f"{k}: {v} seeds" for k, v in n.items())
+          + "), and the genes of the best run.")
+    doc.table("gains", df, md)
+
+
+def section_controllers(doc: Document, experiments: list[ResultSet], runs: pd.DataFrame,
+                        thesis_fitness: dict):
+    """Section 3: best fitness over seeds per controller, the GA settings, and the metrics of
+    each controller's best run per scenario.
+
+    Parameters
+    ----------
+    runs : labelled runs (:func:`pipeline.report.results.labelled_runs`)
+    thesis_fitness : {label: (fitness, diverged)} of the thesis's gains
+    """
+    rows, flags = [], []
+    for label, sub in runs.groupby("label", sort=False):
+        ctrl = sub["controller"].iloc[0]
+        f = sub["best_fitness"].to_numpy(dtype=float)
+        div = sub["best_diverged"].to_numpy(dtype=bool)
+        q25, q75 = np.quantile(f, [0.25, 0.75])
+        tf, tdiv = thesis_fitness.get(label, (np.nan, False))
+        rows.append({"controller": label, "seeds": len(f), "median": float(np.median(f)),
+                     "q25": float(q25), "q75": float(q75), "IQR": float(q75 - q25),
+                     "best": float(f.min()), "worst": float(f.max()),
+                     "thesis gains": tf, "thesis / median": tf / float(np.median(f)),
+                     "evaluations per run": float(sub["n_evaluations"].median())
+                     if "n_evaluations" in sub else np.nan,
+                     "wall per run [s]": float(sub["wall_s"].median())
+                     if "wall_s" in sub else np.nan,
+                     "gene names": " ".join(GENE_NAMES[ctrl])})
+        # which statistic a diverged run sets (the IQR: when its upper quartile is one)
+        at = {c: quantile_diverged(f, div, q) for c, q in
+              (("median", 0.5), ("q25", 0.25), ("q75", 0.75), ("IQR", 0.75), ("best", 0.0),
+               ("worst", 1.0))}
+        flags.append({**at, "thesis gains": tdiv})
+    df = pd.DataFrame(rows)
+    flags = pd.DataFrame(flags)
+    df.loc[flags["thesis gains"] | flags["median"], "thesis / median"] = np.nan
+    pen = min(e.setup.options.penalty for e in experiments)
+    doc.h(2, "3. SMC against AFSMC over seeds")
+    doc.p("Best fitness (the experiment's fitness: weighted sum of "
+          + "/".join(sorted({e.setup.config.fitness.metric.upper() for e in experiments}))
+          + " over its scenarios, SPEC §9) of each GA run: median, quartiles and interquartile "
+          "range over seeds; 'thesis gains' is the same fitness of the Table 5.1/5.2 gains. "
+          f"A diverged scenario adds the penalty {pen:g}; '≥ penalty' marks a fitness that "
+          f"holds it (a run behind it diverged, by the tables' diverged flags).")
+    md = df.drop(columns=["gene names"])
+    for c in flags.columns:
+        md[c] = [fmt_fitness(v, d) for v, d in zip(df[c], flags[c], strict=True)]
+    doc.table("controllers", df, md, formats={"seeds": str, "thesis / median": na_missing})
+    ops = _operator_summary(runs)
+    if ops:
+        doc.p("GA settings recorded with the runs: " + ops)
+    # best run of each controller, per scenario
+    rows = []
+    for exp in experiments:
+        for ctrl in dict.fromkeys(exp.runs["controller"]):
+            best = best_run(exp, ctrl)
+            label = runs.loc[(runs["_exp"] == exp.name) & (runs["controller"] == ctrl),
+                             "label"].iloc[0]
+            for _, m in run_metrics(exp, best["run_id"]).iterrows():
+                rows.append({"controller": label, "seed": best["seed"],
+                             "scenario": m["scenario"],
+                             **{k: m[k] for k in ("rms_e_pos", "peak_e_pos", "settling_time",
+                                                  "itae", "max_abs_tau", "diverged",
+                                                  "guard_count")}})
+    df = pd.DataFrame(rows)
+    doc.p("Per-scenario metrics of each controller's best run (units: "
+          + ", ".join(f"{k} [{METRIC_UNITS[k]}]" for k in ("rms_e_pos", "peak_e_pos",
+                                                           "settling_time", "max_abs_tau"))
+          + "):")
+    doc.table("controllers_best_run", df, formats={"seed": str, "guard_count": int_or_dash,
+                                                   "diverged": lambda v: fmt(bool(v))})
+
+
+def _operator_summary(runs: pd.DataFrame) -> str:
+    """The GA settings recorded in runs.parquet, one group per experiment."""
+    skip = {"run_id", "experiment", "controller", "seed", "best_fitness", "n_evaluations",
+            "wall_s", "finished", "label", "_exp", "config_hash", "generations_done",
+            "best_diverged"}
+    genes = {g for names in GENE_NAMES.values() for g in names}
+    cols = [c for c in runs.columns if c not in skip and c not in genes]
+    groups = []
+    for exp, sub in runs.groupby("_exp", sort=False):
+        parts = [f"{c} = {', '.join(dict.fromkeys(sub[c].astype(str)))}" for c in cols]
+        groups.append(f"`{exp}`: " + "; ".join(parts))
+    return " — ".join(groups)
+
+
+def convergence_frame(experiments: list[ResultSet], runs: pd.DataFrame) -> pd.DataFrame:
+    """Best-so-far fitness per generation of every run: controller (label), title, seed, gen,
+    best, diverged (the best-so-far individual's flag); in the order of ``runs`` (experiment,
+    then controller)."""
+    titles = panel_titles(runs)
+    frames = []
+    for exp in experiments:
+        g = exp.generations.merge(
+            runs.loc[runs["_exp"] == exp.name, ["run_id", "label", "seed"]], on="run_id")
+        g = g.sort_values(["run_id", "gen"])
+        g["best"] = g.groupby("run_id")["min"].cummin()
+        g["diverged"] = exp.diverged(g["run_id"], g["best"])
+        g["title"] = g["label"].map(titles)
+        frames.append(g.rename(columns={"label": "controller"})[
+            ["controller", "title", "seed", "gen", "best", "diverged"]])
+    out = pd.concat(frames, ignore_index=True)
+    order = {lab: i for i, lab in enumerate(dict.fromkeys(runs["label"]))}  # runs' order
+    return out.iloc[np.lexsort((out["gen"].to_numpy(), out["seed"].to_numpy(),
+                                out["controller"].map(order).to_numpy()))].reset_index(drop=True)
+
+
