@@ -10,16 +10,25 @@ from __future__ import annotations
 import math
 import re
 import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import matplotlib.image as mpimg
 import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline import cli, report
-from pipeline.report import THESIS_REPORTED, fmt, md_table
+from pipeline import cli
+from pipeline.errors import UserError
+from pipeline.report import TABLES, build_report
+from pipeline.report.divergence import quantile_diverged
+from pipeline.report.markdown import Document, fmt, md_table
+from pipeline.report.results import Setup, labelled_runs, load_results
+from pipeline.report.sections.tuning import section_controllers
+from pipeline.report.thesis import THESIS_ABSTRACT, THESIS_REPORTED, thesis_reported
 from pipeline.storage import read_meta, write_table
-from twmr_core import GENE_NAMES, THESIS_GAINS
+from twmr_core import GENE_NAMES, THESIS_GAINS, RobotParams
 from twmr_core.metrics import metrics_from_series
 
 TINY = """
@@ -72,7 +81,7 @@ def _md_table(text: str, heading: str) -> list[list[str]]:
 def test_every_table_and_figure_exists(built):
     out = built / "report"
     text = (out / "README.md").read_text()
-    for name in report.TABLES:
+    for name in TABLES:
         assert (out / "tables" / f"{name}.csv").is_file(), name
         assert f"(tables/{name}.csv)" in text, name
     figs = re.findall(r"\]\((figures/[^)]+\.png)\)", text)
@@ -141,8 +150,8 @@ def test_tracking_table_equals_the_parquet_files(built):
     assert checked == 3 * len(tab)
     # the thesis column is the one place the thesis's numbers come from
     for _, r in tab.iterrows():
-        rep = report.thesis_reported(next(s for s in report.Setup.from_config(None).scenarios
-                                          if s.name == r["scenario"]))
+        rep = thesis_reported(next(s for s in Setup.from_config(None).scenarios
+                                   if s.name == r["scenario"]))
         assert _same(r["thesis_reported"], rep.get(r["key"], float("nan")))
     # and the page shows exactly these numbers
     md = _md_table((out / "README.md").read_text(), "## 2. Tracking")
@@ -171,7 +180,7 @@ def test_ga_tables_equal_the_runs(built):
             v = sub[name].to_numpy()
             assert v.min() <= g.loc[name, "median"] <= v.max()
     feas = pd.read_csv(out / "tables" / "feasibility.csv")
-    assert (feas["feasible"] == (feas["peak |τ| [N m]"] <= 20.45)).all()
+    assert (feas["feasible"] == (feas["peak |τ| [N m]"] <= RobotParams().tau_max)).all()
     # SMC with Table 5.1 diverges from the two offset starts (a finding the notes must show)
     smc = pd.read_csv(out / "tables" / "notes_smc.csv")
     assert smc["diverged"].sum() == 2
@@ -187,8 +196,8 @@ def test_failure_leaves_the_old_report_and_no_temp(built, tmp_path, monkeypatch)
     met = pd.read_parquet(results / "tiny" / "metrics.parquet")
     met["itae"] *= 1.5
     met.to_parquet(results / "tiny" / "metrics.parquet")
-    with pytest.raises(cli.UserError, match="do not match"):
-        report.build_report(results, out, log=lambda s: None)
+    with pytest.raises(UserError, match="do not match"):
+        build_report(results, out, log=lambda s: None)
     assert (out / "README.md").read_text() == "old report\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["report", "results"]
 
@@ -208,12 +217,36 @@ def test_formatting_helpers():
     assert fmt(26728.4) == "26728" and fmt(2.5e12) == "2.500e+12" and fmt(True) == "yes"
     table = md_table(pd.DataFrame({"max |τ|": [1.0], "n": [3]}))
     assert "max \\|τ\\|" in table and "| 1 | 3 |" in table
-    # THESIS_REPORTED holds Tables 5.3-5.6 for the four thesis starts, e_pos >= e_x, e_y
-    assert len(THESIS_REPORTED) == 4
-    for vals in THESIS_REPORTED.values():
-        assert vals["rms_e_pos"] >= max(vals["rms_e_x"], vals["rms_e_y"])
-        assert vals["rms_e_pos"] ** 2 == pytest.approx(vals["rms_e_x"] ** 2 + vals["rms_e_y"] ** 2,
-                                                       rel=0.1)
+
+
+def _spec_section_10() -> tuple[dict, str]:
+    """The table of SPEC §10 (docs/SPEC.md, the thesis's RMS values) as {(trajectory, q0):
+    {rms_e_x, rms_e_y, rms_e_theta, rms_e_pos}}, and the text of the section."""
+    spec = (Path(__file__).resolve().parent.parent / "docs" / "SPEC.md").read_text()
+    part = spec[spec.index("## 10."):spec.index("## 11.")]
+    out = {}
+    for line in part.splitlines():
+        m = re.match(r"\| (line|eight), \[([^]]+)\] \|(.*)\|$", line)
+        if m:
+            q0 = tuple(math.pi / 2 if q.strip() == "π/2" else float(q) for q in
+                       m.group(2).split(","))
+            vals = [float(v) for v in m.group(3).split("|")]
+            out[(m.group(1), q0)] = dict(zip(("rms_e_x", "rms_e_y", "rms_e_theta", "rms_e_pos"),
+                                             vals, strict=True))
+    return out, part
+
+
+def test_thesis_numbers_are_the_specs():
+    """THESIS_REPORTED holds exactly the RMS values of SPEC §10 (copied from Tables 5.3-5.6)
+    for the four thesis starts, and the abstract's settling time and peak error."""
+    table, text = _spec_section_10()
+    assert len(table) == 4
+    assert set(table) == set(THESIS_REPORTED)
+    for key, vals in table.items():
+        for metric, v in vals.items():
+            assert THESIS_REPORTED[key][metric] == v, (key, metric)
+    assert f"settling time of {THESIS_ABSTRACT['settling_time']:g} s" in text
+    assert f"peak tracking error of {THESIS_ABSTRACT['peak_e_pos']:g} m" in text
 
 
 def test_robustness_section_when_its_table_exists(built, tmp_path):
@@ -222,7 +255,7 @@ def test_robustness_section_when_its_table_exists(built, tmp_path):
     assert cli.main(["robustness", "--results", str(results / "tiny"), "--draws", "2",
                      "--n-jobs", "1"]) == 0
     logged = []
-    out = report.build_report(results, tmp_path / "report", log=logged.append)
+    out = build_report(results, tmp_path / "report", log=logged.append)
     text = (out / "README.md").read_text()
     assert "## 7. Robustness" in text
     assert "[7 robustness](#7-robustness)" in text.split("\n## ")[0]  # in the contents line
@@ -247,7 +280,7 @@ def test_unfinished_runs_are_left_out_and_listed(built, tmp_path):
     # a tune caught between its writes: smc-s2 is in runs.parquet but has no metrics yet
     met = pd.read_parquet(dst / "metrics.parquet")
     met[met["run_id"] != "smc-s2"].to_parquet(dst / "metrics.parquet")
-    exp = report.load_experiment(dst)
+    exp = load_results(dst)
     assert exp.left_out == ["smc-s2"]
     assert "smc-s2" not in set(exp.runs["run_id"]) and len(exp.runs) == 3
 
@@ -256,7 +289,7 @@ def test_robustness_boxes_mark_an_all_diverged_group(tmp_path, monkeypatch):
     """A condition where every run diverged gets no box (its metrics stop at the divergence)."""
     import matplotlib.axes
 
-    from pipeline import report_robustness as rr
+    from pipeline.report.figures.robustness import boxes
 
     rows = []
     for sat in (False, True):
@@ -284,7 +317,7 @@ def test_robustness_boxes_mark_an_all_diverged_group(tmp_path, monkeypatch):
 
     monkeypatch.setattr(matplotlib.axes.Axes, "boxplot", spy)
     monkeypatch.setattr(matplotlib.axes.Axes, "annotate", spy_note)
-    out = rr._boxes(best, "rms_e_pos", "RMS e_pos [m]", "t", tmp_path / "b.png")
+    out = boxes(best, "rms_e_pos", "RMS e_pos [m]", "t", tmp_path / "b.png")
     assert out.is_file()
     # boxes only for the ideal conditions (0, 1); 2 survivors of 6 are points, not a box
     assert sorted(boxed) == [0, 1]
@@ -298,5 +331,90 @@ def test_runs_the_config_asks_for_but_never_ran_are_listed(built, tmp_path):
     meta = read_meta(dst / "runs.parquet")
     runs = pd.read_parquet(dst / "runs.parquet")
     write_table(runs[runs["run_id"] != "smc-s2"], dst / "runs.parquet", meta)
-    exp = report.load_experiment(dst)
+    exp = load_results(dst)
     assert exp.left_out == ["smc-s2 (never run)"]
+
+
+# --------------------------------------------------------------------------------------------
+# The report is the same as before its split into a package
+# --------------------------------------------------------------------------------------------
+
+# tests/data/report_tiny_main.md: README.md of the `built` fixture's config (tiny.toml), written
+# by the single-module report of main at 6c47d51 and normalised by _normalise. The one
+# sentence the divergence fix changed on purpose:
+_OLD_PENALTY_NOTE = ("'≥ penalty' marks a fitness at that level (a diverged scenario, or "
+                     "commands that blew up behind a torque limit).")
+_NEW_PENALTY_NOTE = ("'≥ penalty' marks a fitness that holds it (a run behind it diverged, "
+                     "by the tables' diverged flags).")
+
+
+def _normalise(text: str) -> str:
+    """What differs between two builds of the same results: their folder, the git commit and
+    the wall time per run."""
+    text = re.sub(r"from the tune results under `[^`]*`",
+                  "from the tune results under `<results>`", text)
+    text = re.sub(r"git commit ([0-9a-f]{40}(-dirty)?|unknown)", "git commit <commit>", text)
+    out, wall = [], False
+    for line in text.splitlines():
+        if line.startswith("|") and "wall per run [s]" in line:
+            wall = True
+        elif wall and line.startswith("| "):
+            line = " | ".join(line.split(" | ")[:-1] + ["<wall> |"])
+        elif not line.startswith("|"):
+            wall = False
+        out.append(line)
+    return "\n".join(out) + "\n"
+
+
+def test_report_text_is_the_one_before_the_split(built):
+    """Every line of README.md but the divergence note is what the old module wrote (the tune
+    results are bit-identical, so are the numbers simulated from them)."""
+    before = (Path(__file__).parent / "data" / "report_tiny_main.md").read_text(encoding="utf-8")
+    assert before.count(_OLD_PENALTY_NOTE) == 1
+    now = _normalise((built / "report" / "README.md").read_text(encoding="utf-8"))
+    assert now.splitlines() == before.replace(_OLD_PENALTY_NOTE, _NEW_PENALTY_NOTE).splitlines()
+
+
+def test_importing_the_report_keeps_the_users_matplotlib_backend():
+    code = ("import matplotlib; matplotlib.use('svg'); import sys\n"
+            "import pipeline.report, pipeline.report.figures.runs, "
+            "pipeline.report.figures.fitness, pipeline.report.figures.robustness\n"
+            "print(matplotlib.get_backend(), 'matplotlib.pyplot' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out == ["svg", "False"]
+
+
+# --------------------------------------------------------------------------------------------
+# Divergence: by the flags, not by the size of the fitness
+# --------------------------------------------------------------------------------------------
+
+
+def test_quantile_diverged_follows_numpys_interpolation():
+    f, d = [1.0, 2.0, 3.0, 1e12], [False, False, False, True]
+    assert not quantile_diverged(f, d, 0.5)            # between 2 and 3
+    assert quantile_diverged(f, d, 1.0) and not quantile_diverged(f, d, 0.0)
+    assert quantile_diverged(f, d, 0.75)               # between 3 and the diverged one
+    assert quantile_diverged([1.0, 5e9], [False, True], 0.5)  # half diverged: the median is
+    assert not quantile_diverged([], [], 0.5)
+
+
+def test_a_small_weight_does_not_hide_a_divergence(built, tmp_path):
+    """With weights of 1e-3 a diverged scenario adds 1e9, far below the penalty 1e12: the old
+    0.5 * penalty test called that finite. The flag says it diverged (SMC with Table 5.1
+    diverges from the two offset starts), and the report marks it."""
+    rs = load_results(built / "results" / "tiny")
+    cfg = {**rs.config, "fitness": {**rs.config["fitness"], "weights": [1e-3] * 4}}
+    f, diverged = Setup.from_config(cfg).fitness("smc", THESIS_GAINS["smc"])
+    assert diverged and 1e9 <= f < 0.5 * rs.setup.options.penalty
+    f_af, div_af = Setup.from_config(cfg).fitness("afsmc", THESIS_GAINS["afsmc"])
+    assert not div_af and f_af < 1.0
+    doc = Document(tmp_path)
+    section_controllers(doc, [rs], labelled_runs([rs]),
+                        {"smc": (f, diverged), "afsmc": (f_af, div_af)})
+    rows = {r[0]: r for r in _md_table(doc.text(), "## 3.")[1:]}
+    assert rows["smc"][8].endswith("(≥ penalty)") and rows["smc"][9] == "—"
+    assert "penalty" not in rows["afsmc"][8]
+    # the runs' own flags come from evaluations.parquet: a tiny tune's best runs all converge
+    ev = pd.read_parquet(built / "results" / "tiny" / "evaluations.parquet")
+    assert not rs.runs["best_diverged"].any() and ev["diverged"].any()
