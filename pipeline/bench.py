@@ -42,6 +42,12 @@ TARGET_GA_S = 0.5         # one GA run [s]
 TARGET_TUNE_S = 10.0      # `make tune` [s]
 TARGET_RSS_MB = 50.0      # 3000 vs 30 individuals [MB]
 
+# The rows of the population section, by which the 2-core splits are picked.
+POP_ONE_THREAD = "fast, 1 thread"
+POP_TWO_THREADS = "fast, 2 threads, work items split (tune default)"
+POP_TWO_PROCESSES = "fast, 2 processes, rows split (BatchEvaluator)"
+TWO_CORE_SPLITS = (POP_TWO_THREADS, POP_TWO_PROCESSES)
+
 
 def add_arguments(p):
     p.add_argument("--out", default="results/bench", help="output folder (default: %(default)s)")
@@ -231,25 +237,37 @@ def _population_section(tab, packed, nominal, options, repeats):
     t1 = _best(lambda: fast1(genes), repeats)
     tab.add("population", "plain kernel, 1 thread", t_plain * 1e3, "ms",
             note=f"{steps:,} individual-steps (random genes in the GA bounds)")
-    tab.add("population", "fast, 1 thread", t1 * 1e3, "ms", baseline=t_plain * 1e3,
+    tab.add("population", POP_ONE_THREAD, t1 * 1e3, "ms", baseline=t_plain * 1e3,
             ratio=t_plain / t1, note=f"{t1 / steps * 1e9:.1f} ns per individual-step")
-    results = {"fast, 1 thread": t1}
+    results = {POP_ONE_THREAD: t1}
     with _FastThreads("afsmc", packed, nominal, options, 2) as fast2:
         fast2(genes)
-        results["fast, 2 threads, work items split (tune default)"] = _best(
-            lambda: fast2(genes), repeats)
-    for backend, label in (("loky", "fast, 2 processes, rows split (BatchEvaluator)"),):
-        with BatchEvaluator("afsmc", packed, nominal, options, n_jobs=2,
-                            backend=backend) as ev:
-            ev(genes)  # start the workers and load their JIT cache
-            ev(genes)
-            results[label] = _best(lambda e=ev: e(genes), repeats)
-    for label, t in list(results.items())[1:]:
+        results[POP_TWO_THREADS] = _best(lambda: fast2(genes), repeats)
+    with BatchEvaluator("afsmc", packed, nominal, options, n_jobs=2, backend="loky") as ev:
+        ev(genes)  # start the workers and load their JIT cache
+        ev(genes)
+        results[POP_TWO_PROCESSES] = _best(lambda: ev(genes), repeats)
+    for label in TWO_CORE_SPLITS:
+        t = results[label]
         ns_core = t * 2 / steps * 1e9
         tab.add("population", label, t * 1e3, "ms", baseline=t1 * 1e3, ratio=t1 / t,
                 target=TARGET_POP_MS, met=t * 1e3 <= TARGET_POP_MS,
                 note=f"{ns_core:.1f} ns per individual-step per core; ratio: speed-up on 1")
     return results
+
+
+def fastest_two_core_split(times: dict) -> str:
+    """The fastest 2-core split of the population section.
+
+    Parameters
+    ----------
+    times : {row label: seconds per population} — what :func:`_population_section` returns
+
+    Returns
+    -------
+    str — one of :data:`TWO_CORE_SPLITS`
+    """
+    return min(TWO_CORE_SPLITS, key=lambda label: times[label])
 
 
 def _ga_section(tab, exp, evaluators, quick):
@@ -451,7 +469,7 @@ def run(args) -> int:
 
     step("kernel", _kernel_section, tab, thesis, args.repeats, args.quick)
     pop = step("population", _population_section, tab, thesis, nominal, options, args.repeats)
-    best2 = min((k for k in pop if "2 " in k), key=pop.get)
+    best2 = fastest_two_core_split(pop)
     evaluators = {
         "1 thread": lambda: _FastThreads(exp.controllers[0], packed, nominal, options, 1),
         "2 threads, work items split": lambda: _FastThreads(exp.controllers[0], packed, nominal,

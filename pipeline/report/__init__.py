@@ -23,7 +23,16 @@ report simulates itself), divergence (which statistics a diverged run sets), sec
 module per section), figures/ (one function per figure), command (the CLI's arguments).
 """
 
-from .build import TABLES, build_report
-from .command import add_arguments, run
+from __future__ import annotations
 
-__all__ = ["TABLES", "add_arguments", "build_report", "run"]
+import importlib
+
+# imported on first use (PEP 562), so that the CLI's --help does not load the simulator
+_LAZY = {"TABLES": "build", "build_report": "build", "add_arguments": "command", "run": "command"}
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name: str):
+    if name not in _LAZY:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)

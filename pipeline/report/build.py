@@ -41,7 +41,7 @@ from .sections.tracking import section_tracking
 from .sections.tuning import section_controllers, section_gains
 from .simulations import check_reproduced, log_frame, simulate_set
 
-DEFAULT_CONFIG = "experiments/thesis.toml"
+DEFAULT_MAIN = "thesis"  # the main experiment when none is named: experiments/thesis.toml's
 TABLES = ("gains", "tracking", "controllers", "controllers_best_run", "feasibility",
           "saturation", "notes_filter", "notes_d", "notes_bounds", "notes_smc")
 
@@ -54,7 +54,7 @@ def build_report(results: Path, out: Path, log=print, main: str | None = None) -
     results : folder with one subfolder per experiment
     out : the report folder
     log : callable taking one str, for progress
-    main : name of the main experiment (default: 'thesis'); see :func:`primary`
+    main : name of the main experiment (default: :data:`DEFAULT_MAIN`); see :func:`primary`
 
     Returns
     -------
@@ -118,11 +118,11 @@ def prepare_results(results: Path, config: str, n_jobs: int = 2, tune: bool = Tr
 def primary(result_sets: list[ResultSet], main: str | None = None
             ) -> tuple[ResultSet | None, str]:
     """The result set and controller whose tuned gains the tracking table shows: the main
-    experiment (default: named like the default config) if present, else the first; AFSMC (the
+    experiment (default: :data:`DEFAULT_MAIN`) if present, else the first; AFSMC (the
     thesis's controller) if it was tuned there, else the first controller."""
     if not result_sets:
         return None, "afsmc"
-    main = main or Path(DEFAULT_CONFIG).stem
+    main = main or DEFAULT_MAIN
     rs = next((e for e in result_sets if e.name == main), result_sets[0])
     ctrls = list(dict.fromkeys(rs.runs["controller"]))
     return rs, ("afsmc" if "afsmc" in ctrls else ctrls[0])

@@ -1,4 +1,5 @@
-"""`twmr report`'s arguments and its run: argparse only; the work is in :mod:`.build`."""
+"""`twmr report`'s arguments and its run: argparse only; the work is in :mod:`.build`, imported
+when the command runs (so that ``--help`` does not load the simulator)."""
 
 from __future__ import annotations
 
@@ -6,7 +7,8 @@ import sys
 from pathlib import Path
 
 from ..errors import UserError
-from .build import DEFAULT_CONFIG, build_report, prepare_results
+
+DEFAULT_CONFIG = "experiments/thesis.toml"
 
 
 def add_arguments(p):
@@ -24,6 +26,8 @@ def add_arguments(p):
 
 
 def run(args) -> int:
+    from .build import build_report, prepare_results
+
     results, out = Path(args.results), Path(args.out)
     if out.resolve() == results.resolve():
         raise UserError("--out must differ from --results")

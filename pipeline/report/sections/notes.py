@@ -24,16 +24,36 @@ def _npid_roots(kp: float, kd: float, dt: float) -> float:
 
 def section_notes(doc: Document, setup: Setup, thesis_runs: dict,
                   experiments: list[ResultSet]):
+    """Section 5, one subsection per decision (5.1-5.7)."""
     doc.h(2, "5. Reproduction notes")
     doc.p("Each place where the thesis is ambiguous, inconsistent or would not run as printed, "
           "what the project does instead (SPEC) and, where it can be measured, the effect. "
           "All runs below use the Table 5.2 (AFSMC) or 5.1 (SMC) gains on the experiment's "
           "scenarios unless stated.")
+    _note_filter(doc, setup)
+    _note_offset(doc, setup)
+    _note_singular(doc, setup, thesis_runs, experiments)
+    _note_bounds(doc, setup, experiments)
+    _note_smc(doc, setup)
+    _note_reported(doc, setup)
+    doc.h(3, "5.7 Other decisions without a measurable effect")
+    doc.p("- Eight-shape reference (SPEC §3): Appendix A6 has `yRef = cos(t/10)` where ẏ_r was "
+          "meant; the project uses the analytic derivatives of (5.2).\n"
+          "- Errors (SPEC §4): e_θ is wrapped into (−π, π]; the kinematic law works on the "
+          "robot-frame errors of Appendix A7.\n"
+          "- Step order (SPEC §7): β̂ is updated by forward Euler after it is used; the ITAE "
+          f"sums samples k < n. The check value of SPEC §11 (AFSMC, Table 5.2, eight from "
+          f"[1, 2, π/2], T = 5 s, d = 0.1) is ITAE = {SPEC_11_ITAE}; measured here: "
+          f"{spec11_itae():.8f}.\n"
+          "- The GA operators (SPEC §9): the thesis names none; the ones used are recorded "
+          "in runs.parquet and in section 3.")
+
+
+def _note_filter(doc: Document, setup: Setup):
+    """5.1: the NPID derivative, filtered against a plain difference (N -> inf)."""
     g_af = THESIS_GAINS["afsmc"]
     sc = setup.scenarios
     dt = sc[0].dt
-
-    # §6: filtered derivative
     doc.h(3, "5.1 Derivative of the NPID: filtered, not a plain difference (SPEC §6)")
     rows = []
     for nf in (100.0, 300.0, 1e3, 1e4, 1e9):
@@ -58,7 +78,10 @@ def section_notes(doc: Document, setup: Setup, thesis_runs: dict,
     doc.table("notes_filter", df, formats={"of": str, "diverged scenarios": str,
                                            "earliest divergence [samples]": int_or_dash})
 
-    # §2: d = 0 against d = 0.1
+
+def _note_offset(doc: Document, setup: Setup):
+    """5.2: the centre-of-mass offset d of Table 3.1 against d = 0 of Appendix A1."""
+    g_af = THESIS_GAINS["afsmc"]
     doc.h(3, "5.2 Centre-of-mass offset d = 0.1 m (Table 3.1) against d = 0 (Appendix A1); "
              "dynamics (3.88) (SPEC §2)")
     rows = []
@@ -79,7 +102,11 @@ def section_notes(doc: Document, setup: Setup, thesis_runs: dict,
           f"gains: d = {setup.nominal.d:g}: {fmt(sums.iloc[0])}, d = 0: {fmt(sums.iloc[1])}.")
     doc.table("notes_d", df)
 
-    # §5: singular sliding surface
+
+def _note_singular(doc: Document, setup: Setup, thesis_runs: dict,
+                   experiments: list[ResultSet]):
+    """5.3: how close the thesis's and the GA's runs come to the singular surface."""
+    g_af = THESIS_GAINS["afsmc"]
     doc.h(3, "5.3 The singular sliding surface λ2 x_e + λ3 = 0 (SPEC §5)")
     lam2, lam3 = g_af[1], g_af[2]
     mins = {name: float(np.min(np.abs(lam2 * r.column("x_e") + lam3)))
@@ -103,7 +130,9 @@ def section_notes(doc: Document, setup: Setup, thesis_runs: dict,
         txt += " GA: " + "; ".join(ga_lines) + "."
     doc.p(txt)
 
-    # §9: bounds
+
+def _note_bounds(doc: Document, setup: Setup, experiments: list[ResultSet]):
+    """5.4: Table 4.2's bounds against the thesis's gains and the GA's best genes."""
     doc.h(3, "5.4 Gene bounds: Table 4.2 gives 10 bounds for 11 genes (SPEC §9)")
     doc.p(_bounds_note(setup))
     doc.table("notes_bounds", _bounds_table(setup))
@@ -114,7 +143,11 @@ def section_notes(doc: Document, setup: Setup, thesis_runs: dict,
     elif experiments:
         doc.p("No best gene sits at a bound in half of the seeds or more.")
 
-    # SMC with Table 5.1
+
+def _note_smc(doc: Document, setup: Setup):
+    """5.5: SMC with the Table 5.1 gains, scenario by scenario."""
+    sc = setup.scenarios
+    dt = sc[0].dt
     doc.h(3, "5.5 SMC with the Table 5.1 gains diverges")
     res = simulate_set("smc", THESIS_GAINS["smc"], setup)
     rows = [{"scenario": name, "diverged": bool(r.metrics["diverged"]),
@@ -133,7 +166,10 @@ def section_notes(doc: Document, setup: Setup, thesis_runs: dict,
     doc.table("notes_smc", df, formats={"samples before stop": str,
                                         "time of stop [s]": na_missing})
 
-    # the reported numbers themselves
+
+def _note_reported(doc: Document, setup: Setup):
+    """5.6: the thesis's reported numbers checked against its scenarios and each other."""
+    sc = setup.scenarios
     doc.h(3, "5.6 The reported numbers, checked against the scenarios")
     init = []
     for s in sc:
@@ -164,17 +200,6 @@ def section_notes(doc: Document, setup: Setup, thesis_runs: dict,
     doc.p("For one run, RMS e_pos² = RMS e_x² + RMS e_y² exactly. The thesis's tables, rounded "
           "as printed, give: " + "; ".join(cons) + ". A gap beyond rounding means the columns "
           "of that table cannot all come from the same run.")
-    doc.h(3, "5.7 Other decisions without a measurable effect")
-    doc.p("- Eight-shape reference (SPEC §3): Appendix A6 has `yRef = cos(t/10)` where ẏ_r was "
-          "meant; the project uses the analytic derivatives of (5.2).\n"
-          "- Errors (SPEC §4): e_θ is wrapped into (−π, π]; the kinematic law works on the "
-          "robot-frame errors of Appendix A7.\n"
-          "- Step order (SPEC §7): β̂ is updated by forward Euler after it is used; the ITAE "
-          f"sums samples k < n. The check value of SPEC §11 (AFSMC, Table 5.2, eight from "
-          f"[1, 2, π/2], T = 5 s, d = 0.1) is ITAE = {SPEC_11_ITAE}; measured here: "
-          f"{spec11_itae():.8f}.\n"
-          "- The GA operators (SPEC §9): the thesis names none; the ones used are recorded "
-          "in runs.parquet and in section 3.")
 
 
 def _half_unit(v: float) -> float:
