@@ -15,6 +15,7 @@ from twmr_core.metrics import METRIC_NAMES
 from ..config import experiment_from_dict
 from ..errors import UserError
 from ..storage import read_meta
+from ..tune import run_id
 
 CONTROLLER_ORDER = ("afsmc", "smc", "kanayama")  # the order of every per-controller listing
 _DIVERGED = METRIC_NAMES.index("diverged")
@@ -145,8 +146,8 @@ def load_results(path: Path) -> ResultSet:
     left_out = runs.loc[~keep, "run_id"].tolist()
     # runs the config asks for that the tables do not hold at all (a batch killed before them)
     present = set(runs["run_id"])
-    left_out += [f"{c}-s{sd} (never run)" for c in config.get("controllers", [])
-                 for sd in config.get("seeds", []) if f"{c}-s{sd}" not in present]
+    left_out += [f"{run_id(c, sd)} (never run)" for c in config.get("controllers", [])
+                 for sd in config.get("seeds", []) if run_id(c, sd) not in present]
     tables["runs"] = runs[keep].reset_index(drop=True)
     if tables["runs"].empty:
         raise UserError(f"the experiment {path.name!r} has no finished run yet "
