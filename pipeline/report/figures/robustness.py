@@ -20,7 +20,6 @@ CONDITION_COLOURS = {(False, False): "tab:blue", (True, False): "tab:red",
                      (False, True): "tab:cyan", (True, True): "tab:orange"}
 
 
-
 def boxes(best: pd.DataFrame, column: str, ylabel: str, title: str, path: Path,
            hline: float | None = None, hlabel: str = "", ymax: float | None = None) -> Path:
     """One panel per scenario (pooling them would mix errors of very different size); per

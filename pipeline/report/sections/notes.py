@@ -209,8 +209,6 @@ def _half_unit(v: float) -> float:
     return 0.5 * 10.0 ** -decimals
 
 
-
-
 def _bounds_alignments() -> dict:
     """Two readings of Table 4.2's 10 bounds over the 11 genes."""
     lb, ub = THESIS_TABLE_4_2["lb"], THESIS_TABLE_4_2["ub"]

@@ -19,7 +19,6 @@ TRACKING_METRICS = (
 )
 
 
-
 def section_tracking(doc: Document, setup: Setup, thesis_runs: dict, tuned: dict | None,
                      tuned_label: str, controller: str):
     """Table 2: the thesis's reported numbers, its gains simulated here, tuned gains here."""
