@@ -21,7 +21,7 @@ from ..errors import UserError
 COMMANDS = {
     "simulate": ("pipeline.cli.simulate", "run one closed-loop simulation, write its time series"),
     "tune": ("pipeline.cli.tune", "tune controller gains with the GA over an experiment file"),
-    "report": ("pipeline.report", "build report/ (tables, figures) from results/"),
+    "report": ("pipeline.report.command", "build report/ (tables, figures) from results/"),
     "robustness": ("pipeline.cli.robustness", "Monte Carlo robustness of tuned gains"),
     "bench": ("pipeline.bench", "performance benchmark of the simulator and the GA"),
 }
