@@ -1,7 +1,8 @@
 """Parquet I/O: atomic writes with provenance in the schema-level metadata.
 
 Every table carries, under the key ``twmr`` of its Arrow schema metadata, a JSON object with the
-run's config, the project version, the git commit (when known) and the package versions. A file
+run's config, the project version, the git commit (when known) and the package versions, and
+each column of the registry of :mod:`pipeline.tables` its unit and description. A file
 is written to a temporary name in the same folder, flushed, fsynced and renamed over the target,
 so a reader never sees a truncated table.
 """
@@ -22,6 +23,8 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
+
+from .tables import column_metadata
 
 META_KEY = b"twmr"
 _PACKAGES = ("numpy", "numba", "deap", "pandas", "pyarrow", "joblib", "dask", "distributed")
@@ -120,11 +123,17 @@ def atomic_path(path: str | os.PathLike):
 
 
 def write_table(df: pd.DataFrame, path: str | os.PathLike, meta: dict) -> Path:
-    """Write ``df`` to Parquet atomically, with ``meta`` as JSON in the schema metadata."""
+    """Write ``df`` to Parquet atomically, with ``meta`` as JSON in the schema metadata and,
+    for every column of the registry :data:`pipeline.tables.COLUMNS`, its unit and one-line
+    description as the column's field metadata (keys ``unit``, ``description``)."""
     table = pa.Table.from_pandas(df, preserve_index=False)
-    md = dict(table.schema.metadata or {})
+    cols = column_metadata(table.column_names)
+    schema = pa.schema([f.with_metadata({k.encode(): v.encode() for k, v in cols[f.name].items()})
+                        if f.name in cols else f for f in table.schema],
+                       metadata=table.schema.metadata)
+    md = dict(schema.metadata or {})
     md[META_KEY] = json.dumps(_jsonable(meta)).encode()
-    table = table.replace_schema_metadata(md)
+    table = table.cast(schema).replace_schema_metadata(md)
     with atomic_path(path) as tmp:
         pq.write_table(table, tmp)
     return Path(path)

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from twmr_core import PUBLIC_COLUMNS, pack_scenarios, simulate
+from twmr_core import pack_scenarios, simulate
 from twmr_core.params import DEFAULT_GAINS, GENE_NAMES
 
 from .backends import check_execution
@@ -34,8 +34,11 @@ from .tables import (
     GA_COLUMNS,
     GENERATIONS_COLUMNS,
     TABLES,
+    TRAJECTORY_LOG_COLUMNS,
     TUNE_TABLES,
     run_id,
+    scenario_label,
+    with_dtypes,
 )
 
 # --------------------------------------------------------------------------------------------
@@ -76,6 +79,7 @@ def _run_tables(exp: Experiment, rid: str, res: RunState, scenarios: list) -> di
            **_gene_row(res.controller, res.best_genes), "n_evaluations": res.n_evaluations,
            "generations_done": res.gen, "wall_s": res.wall_s, "finished": res.finished}
     gens = pd.DataFrame(list(res.logbook))
+    gens.insert(0, "controller", res.controller)
     gens.insert(0, "run_id", rid)
     gen, genes, fit, div = res.evaluations()
     names = GENE_NAMES[res.controller]
@@ -88,11 +92,14 @@ def _run_tables(exp: Experiment, rid: str, res: RunState, scenarios: list) -> di
     for sc in scenarios:
         sim = simulate(res.controller, res.best_genes, sc, nominal=exp.nominal,
                        options=exp.options)
+        label = scenario_label(str(sc.trajectory), sc.q0)
         met_rows.append({"run_id": rid, "controller": res.controller, "seed": res.seed,
-                         "scenario": sc.name, "trajectory": str(sc.trajectory),
+                         "scenario": sc.name, "scenario_label": label,
+                         "trajectory": str(sc.trajectory),
                          "q0_x": sc.q0[0], "q0_y": sc.q0[1], "q0_theta": sc.q0[2],
                          "T": sc.T, "dt": sc.dt, **sim.metrics})
-        tr = sim.to_pandas(PUBLIC_COLUMNS)
+        tr = sim.to_pandas(TRAJECTORY_LOG_COLUMNS)
+        tr.insert(0, "scenario_label", label)
         tr.insert(0, "scenario", sc.name)
         tr.insert(0, "controller", res.controller)
         tr.insert(0, "run_id", rid)
@@ -103,13 +110,11 @@ def _run_tables(exp: Experiment, rid: str, res: RunState, scenarios: list) -> di
 
 
 def _assemble(parts: list) -> dict:
+    """The tables of all runs so far, in the columns and dtypes of :mod:`pipeline.tables`."""
     out = {}
     for name, cols in TUNE_TABLES.items():
         df = pd.concat([p[name] for p in parts], ignore_index=True)
-        out[name] = df[list(cols)]
-    out["runs"] = out["runs"].astype({"seed": np.int64, "finished": bool,
-                                      "n_evaluations": np.int64, "generations_done": np.int64})
-    out["metrics"] = out["metrics"].astype({"seed": np.int64})
+        out[name] = with_dtypes(df[list(cols)])
     return out
 
 
