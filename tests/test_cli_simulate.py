@@ -9,7 +9,7 @@ import pytest
 
 from pipeline.cli import main
 from pipeline.storage import read_meta
-from twmr_core import PUBLIC_COLUMNS
+from pipeline.tables import TRAJECTORY_LOG_COLUMNS, describe
 
 BASE = ["simulate", "--T", "0.5"]
 
@@ -33,13 +33,17 @@ def test_simulate_writes_parquet_and_prints_metrics(tmp_path, capsys):
                 "saturated_samples", "chattering", "diverged", "guard_count"):
         assert key in metrics
     df = pd.read_parquet(out)
-    assert tuple(df.columns) == PUBLIC_COLUMNS
+    assert tuple(df.columns) == TRAJECTORY_LOG_COLUMNS  # the trajectories table's time series
     assert len(df) == 501
     meta = read_meta(out)
     assert meta["config"]["controller"] == "afsmc"
     assert meta["config"]["gains"][5] == 48.12          # Table 5.2 by default
     assert meta["metrics"]["itae"] == pytest.approx(metrics["itae"])
     assert meta["units"]["tau_r"] == "N m" and meta["units"]["theta"] == "rad"
+    cols = describe(out).set_index("column")
+    assert cols.loc["tau_l_cmd", "unit"] == "N m" and "before saturation" in cols.loc[
+        "tau_l_cmd", "description"]
+    assert (cols["description"] != "").all()
 
 
 def test_simulate_smc_default_gains_and_saturation(tmp_path, capsys):

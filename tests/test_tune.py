@@ -15,12 +15,14 @@ from pipeline.storage import read_meta
 from pipeline.study.algorithms import ALGORITHMS
 from pipeline.tables import (
     ALL_GENES,
+    COLUMNS,
     EVALUATIONS_COLUMNS,
     GENERATIONS_COLUMNS,
     METRICS_COLUMNS,
     RUNS_COLUMNS,
     TABLES,
     TRAJECTORY_COLUMNS,
+    describe,
 )
 from pipeline.tune import run_key, tune_experiment
 from twmr_core import PUBLIC_COLUMNS
@@ -100,6 +102,26 @@ def test_tables_have_the_listed_schemas(tiny_run):
     assert runs["seed"].dtype == np.int64 and runs["finished"].dtype == bool
     assert t["evaluations"]["diverged"].dtype == bool
     assert t["evaluations"]["gen"].dtype == np.int64
+
+
+def test_tables_are_self_describing_with_exact_dtypes(tiny_run):
+    cfg, out, t = tiny_run
+    for name, df in t.items():
+        cols = describe(Path(out) / "tiny" / f"{name}.parquet").set_index("column")
+        assert (cols["description"] != "").all(), name
+        for c in df.columns:
+            dtype = COLUMNS[c].dtype
+            if dtype != "str":
+                assert str(df[c].dtype) == dtype, (name, c)
+    met, gens, traj = t["metrics"], t["generations"], t["trajectories"]
+    assert met["diverged"].dtype == bool and met["n_samples"].dtype == np.int64
+    assert set(met["scenario_label"]) == {"line [2, 1, π/2]", "eight [1, 2, π/2]"}
+    # every generation row names its run's controller
+    runs = t["runs"].set_index("run_id")["controller"]
+    assert (gens["controller"] == gens["run_id"].map(runs)).all()
+    # unsaturated plant: the applied torque is the commanded one
+    np.testing.assert_array_equal(traj["tau_r"], traj["tau_r_cmd"])
+    np.testing.assert_array_equal(traj["tau_l"], traj["tau_l_cmd"])
 
 
 def test_tables_are_consistent(tiny_run):

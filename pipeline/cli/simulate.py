@@ -1,8 +1,10 @@
 """Run one closed-loop simulation and print its metrics as one JSON object.
 
 With --out, the time series is written to Parquet (columns t, x, y, theta, v, omega, x_ref,
-y_ref, theta_ref, e_x, e_y, e_theta, e_pos, v_c, omega_c, tau_r, tau_l; units: s, m, rad, m/s,
-rad/s, N m) with the run's parameters as JSON in the schema metadata.
+y_ref, theta_ref, e_x, e_y, e_theta, e_pos, v_c, omega_c, tau_r, tau_l, tau_r_cmd, tau_l_cmd:
+the columns of a tune's trajectories table) with the run's parameters as JSON in the schema
+metadata and each column's unit and description in its field metadata
+(pipeline.tables.describe(path) lists them).
 
 Without --gains the thesis's gains are used: Table 5.2 for afsmc, Table 5.1 for smc.
 
@@ -17,13 +19,13 @@ import math
 import os
 from pathlib import Path
 
-from twmr_core import GENE_NAMES, PUBLIC_COLUMNS, RobotParams, Scenario, simulate
+from twmr_core import GENE_NAMES, RobotParams, Scenario, simulate
 from twmr_core.params import CONTROLLERS, DEFAULT_GAINS, ControllerOptions
 from twmr_core.references import TRAJECTORIES
-from twmr_core.simulation import COLUMN_UNITS
 
 from ..errors import UserError
 from ..storage import provenance, write_table
+from ..tables import COLUMNS, TRAJECTORY_LOG_COLUMNS
 
 
 def add_arguments(p):
@@ -121,9 +123,8 @@ def run(args) -> int:
     res = simulate(args.controller, gains, scenario, nominal=nominal, options=opts)
     metrics = metrics_json(res.metrics)
     if args.out:
-        cols = None if args.all_columns else PUBLIC_COLUMNS
-        df = res.to_pandas() if cols is None else res.to_pandas(cols)
-        units = {c: COLUMN_UNITS.get(c, "-") for c in df.columns}
+        df = res.to_pandas() if args.all_columns else res.to_pandas(TRAJECTORY_LOG_COLUMNS)
+        units = {c: COLUMNS[c].unit for c in df.columns}
         write_table(df, args.out, provenance(res.params, metrics=metrics, units=units))
     print(json.dumps(metrics))
     return 0
