@@ -15,6 +15,10 @@ import math
 from dataclasses import dataclass
 from fractions import Fraction
 
+import numpy as np
+import pandas as pd
+import pyarrow.parquet as pq
+
 from twmr_core.metrics import METRIC_NAMES, METRIC_UNITS
 from twmr_core.simulation import COLUMN_UNITS, LOG_COLUMNS, PUBLIC_COLUMNS
 
@@ -281,8 +285,6 @@ def with_dtypes(df):
     ValueError — a cast would change a value (a count that is not a whole number, a flag
         that is neither 0 nor 1)
     """
-    import numpy as np
-
     casts = {c: COLUMNS[c].dtype for c in df.columns
              if c in COLUMNS and COLUMNS[c].dtype in ("int64", "bool")
              and str(df[c].dtype) != COLUMNS[c].dtype}
@@ -293,7 +295,7 @@ def with_dtypes(df):
     return out
 
 
-def describe(path) -> "pd.DataFrame":  # noqa: F821 (pandas is imported lazily)
+def describe(path) -> pd.DataFrame:
     """The columns of a Parquet table written by the pipeline: name, dtype, unit, description
     (read from the file's schema, so it describes the file as written).
 
@@ -301,9 +303,6 @@ def describe(path) -> "pd.DataFrame":  # noqa: F821 (pandas is imported lazily)
     ----------
     path : a .parquet file
     """
-    import pandas as pd
-    import pyarrow.parquet as pq
-
     schema = pq.read_schema(path)
     rows = []
     for f in schema:
