@@ -135,7 +135,7 @@ def convergence_frame(experiments: list[ResultSet], runs: pd.DataFrame) -> pd.Da
     titles = panel_titles(runs)
     frames = []
     for exp in experiments:
-        g = exp.generations.merge(
+        g = exp.generations.drop(columns=["controller"], errors="ignore").merge(
             runs.loc[runs["_exp"] == exp.name, ["run_id", "label", "seed"]], on="run_id")
         g = g.sort_values(["run_id", "gen"])
         g["best"] = g.groupby("run_id")["min"].cummin()
