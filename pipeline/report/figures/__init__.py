@@ -6,5 +6,6 @@ simulation and no file reading happens here.
 - :mod:`.runs`: time series of single runs (paths, errors, velocities and torques, β̂) and the
   membership functions;
 - :mod:`.fitness`: the GA's fitness (convergence, best fitness over seeds);
-- :mod:`.robustness`: the Monte Carlo robustness study.
+- :mod:`.robustness`: the Monte Carlo robustness study;
+- :mod:`.thesis`: the thesis's reported numbers against the ones reproduced here.
 """

@@ -17,8 +17,11 @@ from matplotlib.ticker import FixedLocator, MaxNLocator, NullFormatter
 from ..divergence import quantile_diverged
 from .style import save, subplots
 
-REF_STYLES = {"thesis gains": {"color": "tab:red", "ls": "--"},
-              "textbook gains": {"color": "tab:purple", "ls": "-."}}
+# the reference lines are the reference gains simulated here, not numbers the thesis reports
+THESIS_GAINS_HERE = "thesis gains, simulated here"
+TEXTBOOK_GAINS_HERE = "textbook gains, simulated here"
+REF_STYLES = {THESIS_GAINS_HERE: {"color": "tab:red", "ls": "--"},
+              TEXTBOOK_GAINS_HERE: {"color": "tab:purple", "ls": "-."}}
 
 
 def _ceiling(values, diverged) -> float:
@@ -34,7 +37,7 @@ def _sci(v: float) -> str:
 
 
 def _ref_style(name: str) -> dict:
-    return REF_STYLES.get(name, REF_STYLES["thesis gains"])
+    return REF_STYLES.get(name, REF_STYLES[THESIS_GAINS_HERE])
 
 
 def _penalty_band(ax, ceil: float, true_values):
@@ -101,7 +104,8 @@ def convergence(gens: pd.DataFrame, path: Path,
         best-so-far fitness), diverged (bool: the best-so-far individual diverged) and
         optionally title (the panel title, e.g. with the experiment)
     reference : {controller: (fitness, diverged)} of reference gains, drawn as a horizontal line
-    reference_name : {controller: what the reference gains are}, default 'thesis gains'
+    reference_name : {controller: what the reference gains are}, default
+        :data:`THESIS_GAINS_HERE`
     """
     names = reference_name or {}
     ctrls = list(dict.fromkeys(gens["controller"]))
@@ -131,7 +135,7 @@ def convergence(gens: pd.DataFrame, path: Path,
         med = med.where(~np.asarray(med_div, dtype=bool), ceil)
         ax.plot(med.index, med.to_numpy(), color="black", lw=2.2, label="median")
         if ctrl in refs:
-            (r, r_div), name = refs[ctrl], names.get(ctrl, "thesis gains")
+            (r, r_div), name = refs[ctrl], names.get(ctrl, THESIS_GAINS_HERE)
             if np.isfinite(r) and not r_div:
                 ax.axhline(r, lw=1.2, label=name, **_ref_style(name))
             else:
@@ -199,7 +203,7 @@ def fitness_box(best: pd.DataFrame, path: Path,
     for i, c in enumerate(ctrls, start=1):
         if c not in refs:
             continue
-        (r, r_div), name = refs[c], names.get(c, "thesis gains")
+        (r, r_div), name = refs[c], names.get(c, THESIS_GAINS_HERE)
         st = _ref_style(name)
         y = r if np.isfinite(r) and not r_div else ceil
         ax.plot([i - 0.3, i + 0.3], [y] * 2, lw=1.3,

@@ -111,6 +111,19 @@ def boxes(best: pd.DataFrame, column: str, ylabel: str, title: str, path: Path,
     return save(fig, path)
 
 
+def percent_label(v: float) -> str:
+    """A percentage [%] for a bar label: '0' and '100' only when exact, else one decimal, or
+    as many more (up to 4) as it takes not to round a value short of 100 % (or above 0 %) to
+    100 (or 0): 99.9 -> '99.9', 99.96 -> '99.96', 100 -> '100', 99.999999 -> '>99.9999'."""
+    if v in (0.0, 100.0):
+        return f"{v:.0f}"
+    for digits in range(1, 5):
+        text = f"{v:.{digits}f}"
+        if 0.0 < float(text) < 100.0:
+            return text
+    return ">99.9999" if v > 50.0 else "<0.0001"
+
+
 def success_bars(summ: pd.DataFrame, title: str, path: Path) -> Path:
     ctrls = list(dict.fromkeys(summ.controller))
     fig, ax = subplots(figsize=(8, 4))
@@ -126,7 +139,7 @@ def success_bars(summ: pd.DataFrame, title: str, path: Path) -> Path:
                       label=CONDITION_LABELS[key])
         for b, v in zip(bars, vals, strict=True):
             if np.isfinite(v):
-                ax.text(b.get_x() + b.get_width() / 2, v + 1, f"{v:.0f}", ha="center",
+                ax.text(b.get_x() + b.get_width() / 2, v + 1, percent_label(v), ha="center",
                         fontsize=7)
     ax.set_xticks(np.arange(len(ctrls)))
     ax.set_xticklabels(ctrls)

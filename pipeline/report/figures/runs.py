@@ -7,7 +7,7 @@ A *set* of runs is a dict ``{label: frame}``; each label keeps one colour across
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -15,21 +15,26 @@ import pandas as pd
 
 from twmr_core.controllers import triangle
 
-from .style import REF_STYLE, colours, save, subplots
+from .style import REF_STYLE, colours, new_figure, save, subplots
 
 _RULES = ("NB", "NM", "NS", "ZE", "PS", "PM", "PB")
-# negative rules blue, ZE dark grey (a diverging map's pale middle would vanish), positive red
-_RULE_COLOURS = ("#313695", "#4575b4", "#74add1", "#4d4d4d", "#f46d43", "#d73027", "#a50026")
+# negative rules cool, ZE dark grey, positive warm, each a distinct hue (neighbours of one
+# diverging map, e.g. PM and PB, cannot be told apart); the line style tells the size: big
+# solid, medium dashed, small dotted
+_RULE_COLOURS = ("#08306b", "#1f78b4", "#17becf", "#4d4d4d", "#ff7f0e", "#d62728", "#9467bd")
+_RULE_STYLES = ("-", (0, (5, 2)), ":", "-", ":", (0, (5, 2)), "-")
 
 
-def xy_paths(scen_runs: Mapping[str, Mapping[str, pd.DataFrame]], path: Path) -> Path:
+def xy_paths(scen_runs: Mapping[str, Mapping[str, pd.DataFrame]], path: Path,
+             title: str = "Robot path against the reference") -> Path:
     """The XY path of every run against the reference, one panel per scenario (Figs 5.5, 5.9,
     5.14).
 
     Parameters
     ----------
-    scen_runs : {scenario name: {label: frame}}
+    scen_runs : {panel title (the scenario): {label: frame}}
     path : output PNG
+    title : the figure's title (the start markers' key is appended)
     """
     names = list(scen_runs)
     ncol = 2 if len(names) > 1 else 1
@@ -55,8 +60,7 @@ def xy_paths(scen_runs: Mapping[str, Mapping[str, pd.DataFrame]], path: Path) ->
         ax.grid(alpha=0.3)
     for ax in axes.flat[len(names):]:
         ax.set_visible(False)
-    fig.suptitle("Robot path against the reference (●: start of the robot, □: start of the "
-                 "reference)", fontsize=10)
+    fig.suptitle(f"{title} (●: start of the robot, □: start of the reference)", fontsize=10)
     _figure_legend(fig, axes.flat[0], 0.06 / nrow)
     return save(fig, path)
 
@@ -107,18 +111,70 @@ def errors(runs: Mapping[str, pd.DataFrame], title: str, path: Path,
     return save(fig, path)
 
 
+def _off_scale(ax, note_ax, runs: Mapping[str, pd.DataFrame], cols: Sequence[str], col: dict,
+               unit: str) -> None:
+    """Mark every value of ``cols`` that lies beyond ``ax``'s y-limits: a triangle at the axis
+    edge at the time of the run's extreme, and the extreme's value, in the run's colour, on
+    ``note_ax`` (an empty axes under ``ax``), so that the notes hide no data."""
+    lo, hi = ax.get_ylim()
+    notes = []
+    for name, df in runs.items():
+        for c in cols:
+            v, t = df[c].to_numpy(), df["t"].to_numpy()
+            for k, edge, mark, word in ((int(np.nanargmin(v)), lo, "v", "min"),
+                                        (int(np.nanargmax(v)), hi, "^", "max")):
+                if (v[k] < lo) if word == "min" else (v[k] > hi):
+                    ax.plot(t[k], edge, mark, color=col[name], ms=7, mec="black", mew=0.6,
+                            clip_on=False, zorder=6)
+                    notes.append((col[name], f"{'▼' if word == 'min' else '▲'} {c} {word} "
+                                             f"{v[k]:.4g} {unit}, t = {t[k]:.3g} s"))
+    note_ax.set_axis_off()
+    head = ("off scale above (▲ / ▼ at the axis edge, in the run's colour):" if notes
+            else "no value off scale above")
+    note_ax.text(0.0, 1.0, head, fontsize=7, va="top", transform=note_ax.transAxes)
+    per_col = 6
+    for i, (c, text) in enumerate(notes):
+        note_ax.text(0.52 * (i // per_col), 0.84 - 0.14 * (i % per_col), text, color=c,
+                     fontsize=6.5, va="top", transform=note_ax.transAxes)
+
+
+def _torque_axis(ax, tau_max: float) -> None:
+    """A symmetric-log torque axis, linear inside ±tau_max (the band), ticks at ±tau_max and at
+    the decades from 10 tau_max up (closer ones would crowd the tau_max label)."""
+    ax.axhspan(-tau_max, tau_max, color="tab:green", alpha=0.18)
+    ax.set_yscale("symlog", linthresh=tau_max)
+    lim = max(abs(v) for v in ax.get_ylim())
+    k0 = int(np.ceil(np.log10(10.0 * tau_max)))
+    decades = [10.0 ** k for k in range(k0, int(np.ceil(np.log10(max(lim, 10.0 ** k0)))) + 1)]
+    ticks = [-d for d in decades[::-1]] + [-tau_max, 0.0, tau_max] + decades
+    labels = ([f"$-10^{{{int(np.log10(d))}}}$" for d in decades[::-1]]
+              + [f"{-tau_max:g}", "0", f"{tau_max:g}"]
+              + [f"$10^{{{int(np.log10(d))}}}$" for d in decades])
+    ax.set_yticks(ticks, labels, fontsize=7)
+    ax.set_ylim(-lim * 1.2, lim * 1.2)
+
+
 def velocities_torques(runs: Mapping[str, pd.DataFrame], title: str, path: Path,
                        tau_max: float) -> Path:
-    """v and omega with their commands, and both wheel torques with the ±tau_max band.
+    """v and omega with their commands, and both wheel torques, commanded and applied, with
+    the ±tau_max band.
 
     The torque axes are symmetric-log with the linear part at ±tau_max, so that both the
-    transient (often thousands of N m) and the band stay readable. The speed axes span the
-    0.5-99.5 % range of the measured speeds (short spikes of the transient run off the axes).
+    transient (often thousands of N m) and the band stay readable; the commanded torque
+    (dotted) shows what a torque limit cuts off the applied one (solid). The speed axes span
+    the 0.5-99.5 % range of the measured speeds and the reference; every value beyond them is
+    marked at the axis edge and listed with its value (see :func:`_off_scale`).
     """
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
-    fig, axes = subplots(2, 2, figsize=(10, 6.8), sharex=True)
+    fig = new_figure((10, 8.6))
+    grid = fig.add_gridspec(3, 2, height_ratios=(3.0, 1.0, 3.0))
+    top = fig.add_subplot(grid[0, 0])
+    axes = np.array([[top, fig.add_subplot(grid[0, 1], sharex=top)],
+                     [fig.add_subplot(grid[2, 0], sharex=top),
+                      fig.add_subplot(grid[2, 1], sharex=top)]])
+    notes = (fig.add_subplot(grid[1, 0]), fig.add_subplot(grid[1, 1]))
     col = colours(list(runs))
     for name, df in runs.items():
         c = col[name]
@@ -126,8 +182,10 @@ def velocities_torques(runs: Mapping[str, pd.DataFrame], title: str, path: Path,
         axes[0, 0].plot(df["t"], df["v_c"], color=c, lw=0.9, ls=":")
         axes[0, 1].plot(df["t"], df["omega"], color=c, lw=1.3)
         axes[0, 1].plot(df["t"], df["omega_c"], color=c, lw=0.9, ls=":")
-        axes[1, 0].plot(df["t"], df["tau_r"], color=c, lw=1.0)
-        axes[1, 1].plot(df["t"], df["tau_l"], color=c, lw=1.0)
+        for ax, side in ((axes[1, 0], "r"), (axes[1, 1], "l")):
+            ax.plot(df["t"], df[f"tau_{side}"], color=c, lw=1.0)
+            if f"tau_{side}_cmd" in df:
+                ax.plot(df["t"], df[f"tau_{side}_cmd"], color=c, lw=0.9, ls=":")
     first = next(iter(runs.values()))
     has_ref = "v_ref" in first
     if has_ref:
@@ -138,29 +196,28 @@ def velocities_torques(runs: Mapping[str, pd.DataFrame], title: str, path: Path,
     axes[0, 0].set_title("v (solid: measured, dotted: command v_c)", fontsize=9)
     axes[0, 1].set_title("ω (solid: measured, dotted: command ω_c)", fontsize=9)
     for ax, side in ((axes[1, 0], "right"), (axes[1, 1], "left")):
-        ax.axhspan(-tau_max, tau_max, color="tab:green", alpha=0.18)
-        ax.set_yscale("symlog", linthresh=tau_max)
-        lim = max(abs(v) for v in ax.get_ylim())
-        decades = [10.0 ** k for k in range(2, int(np.ceil(np.log10(max(lim, 100.0)))) + 1)]
-        ticks = [-d for d in decades[::-1]] + [-tau_max, 0.0, tau_max] + decades
-        ax.set_yticks(ticks, [f"{t:.4g}" for t in ticks], fontsize=7)
-        ax.set_ylim(-lim * 1.2, lim * 1.2)
+        _torque_axis(ax, tau_max)
         ax.set_ylabel(f"τ_{side[0]} ({side} wheel) [N m]")
+        ax.set_title(f"τ_{side[0]} (solid: applied, dotted: commanded)", fontsize=9)
         ax.set_xlabel("t [s]")
     for ax in axes.flat:
         ax.grid(alpha=0.3)
-    for ax, cols in ((axes[0, 0], ("v", "v_ref")), (axes[0, 1], ("omega", "omega_ref"))):
-        vals = np.concatenate([df[c].to_numpy() for df in runs.values() for c in cols
+    for ax, note_ax, cols, unit in ((axes[0, 0], notes[0], ("v", "v_c", "v_ref"), "m/s"),
+                                    (axes[0, 1], notes[1], ("omega", "omega_c", "omega_ref"),
+                                     "rad/s")):
+        vals = np.concatenate([df[c].to_numpy() for df in runs.values() for c in cols[::2]
                                if c in df])
         lo, hi = np.nanpercentile(vals, [0.5, 99.5])
         pad = 0.15 * (hi - lo) + 1e-3
         ax.set_ylim(lo - pad, hi + pad)
+        _off_scale(ax, note_ax, runs, cols[:2], col, unit)
+        ax.set_xlabel("t [s]")
     handles = [Line2D([], [], color=col[n], lw=1.5, label=n) for n in runs]
     # a line-style key, not a data series: the label says so
     handles += [Line2D([], [], color="grey", lw=1.3,
-                       label="line style, any colour: solid = measured v, ω"),
+                       label="line style, any colour: solid = measured v, ω; applied τ"),
                 Line2D([], [], color="grey", lw=0.9, ls=":",
-                       label="line style, any colour: dotted = command v_c, ω_c")]
+                       label="line style, any colour: dotted = command v_c, ω_c; commanded τ")]
     if has_ref:
         handles.append(Line2D([], [], **{**REF_STYLE, "label": "reference (v_r, ω_r)"}))
     handles.append(Patch(color="tab:green", alpha=0.3, label=f"|τ| ≤ τ_max = {tau_max:g} N m"))
@@ -181,8 +238,8 @@ def betas(scen_runs: Mapping[str, pd.DataFrame], title: str, path: Path) -> Path
         df = scen_runs[name]
         for i, ax in enumerate(row, start=1):
             for j in range(1, 8):
-                ax.plot(df["t"], df[f"beta{i}_{j}"], color=_RULE_COLOURS[j - 1], lw=1.1,
-                        label=_RULES[j - 1])
+                ax.plot(df["t"], df[f"beta{i}_{j}"], color=_RULE_COLOURS[j - 1], lw=1.3,
+                        ls=_RULE_STYLES[j - 1], label=_RULES[j - 1])
             ax.set_ylabel(f"β̂_{i}j [{'m/s' if i == 1 else 'rad/s'}]")
             ax.set_title(name, fontsize=9)
             ax.grid(alpha=0.3)
@@ -210,7 +267,8 @@ def membership(mf: np.ndarray, path: Path) -> Path:
         x = np.linspace(finite.min() - 0.2 * span, finite.max() + 0.2 * span, 801)
         for j in range(7):
             a, b, c = mf[i, j]
-            ax.plot(x, [triangle(v, a, b, c) for v in x], color=_RULE_COLOURS[j], lw=1.5)
+            ax.plot(x, [triangle(v, a, b, c) for v in x], color=_RULE_COLOURS[j], lw=1.5,
+                    ls=_RULE_STYLES[j])
             ax.text(b, 1.04, _RULES[j], ha="center", fontsize=8)
         ax.set_ylim(-0.02, 1.14)
         # sigma*_2 mixes y_e [m] and theta_e [rad] through the gains

@@ -28,9 +28,15 @@ def subplots(nrows: int = 1, ncols: int = 1, *, figsize: tuple, **kw):
     figsize : (width, height) [inch]
     kw : passed to ``Figure.subplots`` (sharex, sharey, squeeze)
     """
+    fig = new_figure(figsize)
+    return fig, fig.subplots(nrows, ncols, **kw)
+
+
+def new_figure(figsize: tuple) -> Figure:
+    """An empty figure of ``figsize`` (width, height) [inch] on the Agg canvas."""
     fig = Figure(figsize=figsize)
     FigureCanvasAgg(fig)
-    return fig, fig.subplots(nrows, ncols, **kw)
+    return fig
 
 
 def save(fig: Figure, path: Path) -> Path:

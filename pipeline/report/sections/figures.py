@@ -2,18 +2,27 @@
 
 from __future__ import annotations
 
+import math
+from dataclasses import replace
+
 import numpy as np
 import pandas as pd
 
-from twmr_core import DEFAULT_GAINS
+from twmr_core import DEFAULT_GAINS, THESIS_GAINS
 
+from ...tables import scenario_label
 from ..figures import fitness as fitness_figures
 from ..figures import runs as run_figures
+from ..figures.fitness import TEXTBOOK_GAINS_HERE, THESIS_GAINS_HERE
+from ..figures.thesis import REPORTED, reported_vs_reproduced
 from ..markdown import Document
 from ..results import ResultSet, Setup, panel_titles
-from ..simulations import frames
-from ..thesis import table_no
+from ..simulations import frames, simulate_set
+from ..thesis import table_no, thesis_reported
 from .tuning import convergence_frame
+
+# The period of the thesis's eight, x_r = -5 sin(t/5), y_r = 10 sin(t/10) (eq. 5.2) [s]
+EIGHT_PERIOD = 20.0 * math.pi
 
 
 def section_figures(doc: Document, setup: Setup, ctrl: str, thesis_runs: dict,
@@ -31,15 +40,31 @@ def section_figures(doc: Document, setup: Setup, ctrl: str, thesis_runs: dict,
     """
     fig_dir = doc.out / "figures"
     doc.h(2, "6. Figures")
-    thesis_label = f"Table {table_no(ctrl)} gains"
+    thesis_label = f"thesis gains (Table {table_no(ctrl)}), simulated here"
+    labels = {sc.name: scenario_label(str(sc.trajectory), sc.q0) for sc in setup.scenarios}
     by_scen = {}
     for sc in setup.scenarios:
         d = {thesis_label: thesis_runs[sc.name].to_pandas()}
         for label, res in tuned_sets:
             d[label] = res[sc.name].to_pandas()
-        by_scen[sc.name] = d
+        by_scen[labels[sc.name]] = d
+    doc.figure(reported_vs_reproduced(
+        reported_frame(setup, labels, [(thesis_label, thesis_runs)] + tuned_sets[:1]),
+        fig_dir / "thesis_reported_vs_here.png"),
+        "The thesis's reported RMS errors, peak and settling times (black diamonds) against "
+        f"the same metrics of the thesis's gains and the tuned gains, both simulated here, "
+        f"{ctrl.upper()}, per scenario, log scale")
     doc.figure(run_figures.xy_paths(by_scen, fig_dir / "xy_paths.png"),
-               f"XY path against the reference, {ctrl.upper()} (Figs 5.5, 5.9, 5.14)")
+               f"XY path against the reference over the horizon, {ctrl.upper()} (Figs 5.5, "
+               "5.9, 5.14)")
+    lap = _full_lap_eight(setup, ctrl, thesis_label, tuned_sets[:1], labels)
+    if lap:
+        doc.figure(run_figures.xy_paths(
+            lap, fig_dir / "xy_paths_eight_full_lap.png",
+            f"One full lap of the eight ({EIGHT_PERIOD:.1f} s; gains tuned on "
+            f"{max(sc.T for sc in setup.scenarios):g} s)"),
+            f"XY path over one full lap of the eight (its period 20π s = {EIGHT_PERIOD:.1f} s), "
+            f"{ctrl.upper()}")
     for i, (name, d) in enumerate(by_scen.items(), start=1):
         doc.figure(run_figures.errors(d, f"Tracking errors, {ctrl.upper()}, {name}",
                                       fig_dir / f"errors_{i}.png"),
@@ -48,14 +73,16 @@ def section_figures(doc: Document, setup: Setup, ctrl: str, thesis_runs: dict,
         doc.figure(run_figures.velocities_torques(
             d, f"Velocities and wheel torques, {ctrl.upper()}, {name}",
             fig_dir / f"velocities_torques_{i}.png", tau_max),
-            f"v, ω with their commands; wheel torques with the ±τ_max band (symmetric-log "
-            f"axis, linear inside ±τ_max), {name}")
+            f"v, ω with their commands (values beyond the axes are marked at its edge and "
+            f"listed); wheel torques, applied and commanded, with the ±τ_max band "
+            f"(symmetric-log axis, linear inside ±τ_max), {name}")
     af_sets = []
     if ctrl == "afsmc":
-        af_sets.append(("Table 5.2 gains", thesis_runs))
+        af_sets.append((thesis_label, thesis_runs))
         af_sets += tuned_sets
     for j, (label, res) in enumerate(af_sets, start=1):
-        doc.figure(run_figures.betas(frames(res), f"Adaptive consequents β̂ of AFSMC, {label}",
+        named = {labels[k]: df for k, df in frames(res).items()}
+        doc.figure(run_figures.betas(named, f"Adaptive consequents β̂ of AFSMC, {label}",
                                      fig_dir / f"beta_{j}.png"),
                    f"β̂_1j and β̂_2j against time, {label} (4.36)")
     doc.figure(run_figures.membership(np.asarray(setup.options.membership), fig_dir /
@@ -65,22 +92,23 @@ def section_figures(doc: Document, setup: Setup, ctrl: str, thesis_runs: dict,
         doc.p("No tune results: the GA figures are left out.")
         return
     ref = dict(thesis_fitness)
-    ref_name = dict.fromkeys(ref, "thesis gains")
+    ref_name = dict.fromkeys(ref, THESIS_GAINS_HERE)
     # Kanayama has no thesis gains: its textbook-style start (DEFAULT_GAINS) instead
     for label, sub in runs.groupby("label", sort=False):
         c = sub["controller"].iloc[0]
         if label not in ref and c in DEFAULT_GAINS:
             rs = next(e for e in result_sets if e.name == sub["_exp"].iloc[0])
             ref[label] = rs.setup.fitness(c, DEFAULT_GAINS[c])
-            ref_name[label] = "textbook gains"
+            ref_name[label] = TEXTBOOK_GAINS_HERE
     metrics = {e.setup.config.fitness.metric for e in result_sets}
     ylabel = f"fitness: weighted Σ {'/'.join(sorted(metrics)).upper()}"
     doc.figure(fitness_figures.convergence(convergence_frame(result_sets, runs),
                                            fig_dir / "ga_convergence.png", ref, ylabel=ylabel,
                                            reference_name=ref_name),
                "GA convergence: best fitness so far per generation, one line per seed, "
-               "median in black; dashed red: the thesis's gains (Tables 5.1, 5.2); "
-               "dash-dotted purple: Kanayama's textbook-style gains (not tuned); the red "
+               "median in black; dashed red: the thesis's gains (Tables 5.1, 5.2) simulated here "
+               "on the same fitness scenarios (not a number the thesis reports); dash-dotted "
+               "purple: Kanayama's textbook-style gains, simulated here (not tuned); the red "
                "band marks a cut axis: diverged (penalty) fitness, not to scale")
     box = runs.rename(columns={"controller": "_c", "label": "controller",
                                "best_diverged": "diverged"})
@@ -90,3 +118,46 @@ def section_figures(doc: Document, setup: Setup, ctrl: str, thesis_runs: dict,
                                            reference_name=ref_name),
                "Best fitness per controller over seeds (the red band marks a cut axis: "
                "diverged (penalty) fitness, true value in its label)")
+
+
+def reported_frame(setup: Setup, labels: dict, sets: list) -> pd.DataFrame:
+    """The rows of :func:`reported_vs_reproduced`: per scenario the thesis reports numbers
+    for, each reported metric as reported and as each gain set's run here gives it.
+
+    Parameters
+    ----------
+    setup : Setup; labels : {scenario name: readable label}
+    sets : [(label, {scenario name: SimResult})]
+    """
+    rows = []
+    for sc in setup.scenarios:
+        rep = {k: v for k, v in thesis_reported(sc).items() if k != "source"}
+        for m, v in rep.items():
+            rows.append({"scenario": labels[sc.name], "metric": m, "source": REPORTED,
+                         "value": v})
+            for label, res in sets:
+                rows.append({"scenario": labels[sc.name], "metric": m, "source": label,
+                             "value": float(res[sc.name].metrics[m])})
+    return pd.DataFrame(rows, columns=["scenario", "metric", "source", "value"])
+
+
+def _full_lap_eight(setup: Setup, ctrl: str, thesis_label: str, tuned_sets: list,
+                    labels: dict) -> dict:
+    """{panel title: {label: frame}}: the eight scenarios of ``setup`` (those without a
+    disturbance or noise series, which are sampled for their own horizon) re-run for one full
+    period, with the thesis's gains and the gains of ``tuned_sets`` (read back from their
+    runs' parameters)."""
+    eights = [sc for sc in setup.scenarios if str(sc.trajectory) == "eight"
+              and sc.disturbance is None and sc.noise is None]
+    if not eights:
+        return {}
+    lap = replace(setup, scenarios=tuple(
+        replace(sc, T=math.ceil(EIGHT_PERIOD / sc.dt) * sc.dt) for sc in eights))
+    gain_sets = [(thesis_label, THESIS_GAINS[ctrl])]
+    gain_sets += [(label, res[eights[0].name].params["gains"]) for label, res in tuned_sets]
+    out = {}
+    for label, gains in gain_sets:
+        for name, r in simulate_set(ctrl, gains, lap).items():
+            out.setdefault(f"{labels[name]}, 0 … {r.log[-1, 0]:.1f} s", {})[label] = (
+                r.to_pandas())
+    return out
