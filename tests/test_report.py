@@ -43,7 +43,8 @@ generations = 3
 STARTS = (("line", "[0.0, 0.0, 0.0]"), ("line", "[2.0, 1.0, 1.5707963267948966]"),
           ("eight", "[0.0, 0.0, 0.0]"), ("eight", "[1.0, 2.0, 1.5707963267948966]"))
 EXPECTED_FIGURES = {"xy_paths.png", "membership.png", "ga_convergence.png", "fitness_box.png",
-                    "beta_1.png", "beta_2.png"} | {f"errors_{i}.png" for i in range(1, 5)} | {
+                    "beta_1.png", "beta_2.png", "thesis_reported_vs_here.png",
+                    "xy_paths_eight_full_lap.png"} | {f"errors_{i}.png" for i in range(1, 5)} | {
                     f"velocities_torques_{i}.png" for i in range(1, 5)}
 
 
@@ -370,15 +371,28 @@ def _normalise(text: str) -> str:
     return "\n".join(out) + "\n"
 
 
+def _without_figures(text: str) -> list[str]:
+    """The lines of a report's README.md but its section 6 (the figure captions, which the
+    honest-figures change of issue 13 rewrote on purpose; test_every_table_and_figure_exists
+    checks them)."""
+    lines = text.splitlines()
+    start = lines.index("## 6. Figures")
+    end = next((i for i in range(start + 1, len(lines)) if lines[i].startswith("## ")),
+               len(lines))
+    return lines[:start] + lines[end:]
+
+
 def test_report_text_is_the_one_before_the_split(built):
-    """Every line of README.md but the divergence note and the algorithm is what the old module
-    wrote (the tune results are bit-identical, so are the numbers simulated from them)."""
+    """Every line of README.md but the divergence note, the algorithm and the figure captions
+    is what the old module wrote (the tune results are bit-identical, so are the numbers
+    simulated from them)."""
     before = (Path(__file__).parent / "data" / "report_tiny_main.md").read_text(encoding="utf-8")
     assert before.count(_OLD_PENALTY_NOTE) == 1 and before.count(_OLD_GA_LINE) == 1
     now = _normalise((built / "report" / "README.md").read_text(encoding="utf-8"))
     expected = (before.replace(_OLD_PENALTY_NOTE, _NEW_PENALTY_NOTE)
                 .replace(_OLD_GA_LINE, _NEW_GA_LINE))
-    assert now.splitlines() == expected.splitlines()
+    assert _without_figures(now) == _without_figures(expected)
+    assert "simulated here" in now.split("## 6. Figures")[1]
 
 
 def test_importing_the_report_keeps_the_users_matplotlib_backend():

@@ -71,7 +71,8 @@ def reported_vs_reproduced(values: pd.DataFrame, path: Path) -> Path:
     handles = [Line2D([], [], ls="", marker=_MARKERS[j % len(_MARKERS)], color=col[s],
                       mec="black", mew=0.5, ms=7, label=s) for j, s in enumerate(sources)]
     fig.suptitle("The thesis's reported tracking numbers against the same numbers reproduced "
-                 "here (hollow marker on the bottom edge: 0, or NaN = never settled, not drawable on a log axis)",
+                 "here\n(hollow marker on the bottom edge: 0, or NaN = never settled; a log axis "
+                 "cannot show them)",
                  fontsize=9)
     fig.tight_layout(rect=(0, 0.08 / nrow, 1, 1))
     fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 3), fontsize=8,
