@@ -23,7 +23,7 @@ from .config import ConfigError, Experiment, experiment_from_dict, tomllib
 from .errors import UserError
 from .storage import provenance, read_meta, write_table
 from .study.objective import aggregate, base_scenarios, fitness_scenarios
-from .tables import DRAW_FIELDS, ROBUSTNESS_COLUMNS, run_id
+from .tables import DRAW_FIELDS, ROBUSTNESS_COLUMNS, run_id, with_dtypes
 from .uncertainty import draw_plants, scenarios_for_draw
 
 RUNS_FILE = "runs.parquet"
@@ -242,7 +242,7 @@ def study(exp: Experiment, runs: pd.DataFrame, draws: int, seed: int, n_jobs: in
     out["_c"] = out.controller.map(order)
     out = out.sort_values(["_c", "_r", "saturation", "disturbed", "draw", "scenario_index"],
                           kind="stable").drop(columns=["_c", "_r"]).reset_index(drop=True)
-    return out[list(ROBUSTNESS_COLUMNS)]
+    return with_dtypes(out[list(ROBUSTNESS_COLUMNS)])
 
 
 def summarize(table: pd.DataFrame, best_only: bool = True) -> pd.DataFrame:

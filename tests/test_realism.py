@@ -368,6 +368,11 @@ def test_robustness_table_layout(tiny):
     # the saturated conditions saturate, the ideal ones never do
     assert (tab.saturated_samples[~tab.saturation] == 0).all()
     assert (tab.saturated_samples[tab.saturation] > 0).mean() > 0.9
+    # the registry's dtypes: flags bool, counts int64
+    for c in ("diverged", "success", "is_best", "saturation", "disturbed"):
+        assert tab[c].dtype == bool, c
+    for c in ("saturated_samples", "guard_count", "n_samples", "draw", "seed"):
+        assert tab[c].dtype == np.int64, c
 
 
 def test_robustness_rows_match_a_direct_simulation(tiny):
