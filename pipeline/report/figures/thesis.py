@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from matplotlib.lines import Line2D
-from matplotlib.ticker import NullFormatter
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
 from ...tables import COLUMNS
 from .style import colours, save, subplots
@@ -58,8 +58,12 @@ def reported_vs_reproduced(values: pd.DataFrame, path: Path) -> Path:
                     ax.text(x, lo * 1.35, "NaN" if not np.isfinite(v) else f"{v:g}",
                             fontsize=6.5, ha="center", color=col[src], rotation=90)
         ax.set_yscale("log")
-        ax.yaxis.set_minor_formatter(NullFormatter())
         ax.set_ylim(bottom=lo)
+        # label 1-2-5 steps when the panel spans less than two decades (else the decades)
+        span = np.log10(ax.get_ylim()[1] / lo)
+        ax.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0) if span < 2 else (1.0,)))
+        ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        ax.yaxis.set_minor_formatter(NullFormatter())
         ax.set_xticks(range(len(metrics)),
                       [f"{m}\n[{COLUMNS[m].unit}]" for m in metrics], fontsize=7)
         ax.set_xlim(-0.6, len(metrics) - 0.4)
