@@ -21,12 +21,14 @@ CONDITION_COLOURS = {(False, False): "tab:blue", (True, False): "tab:red",
 
 
 def boxes(best: pd.DataFrame, column: str, ylabel: str, title: str, path: Path,
-           hline: float | None = None, hlabel: str = "", ymax: float | None = None) -> Path:
+           hline: float | None = None, hlabel: str = "", ymax: float | None = None,
+           titles: dict | None = None) -> Path:
     """One panel per scenario (pooling them would mix errors of very different size); per
     controller a box per condition. Diverged runs are left out of the boxes and counted at the
     bottom of the panel; a condition where every run diverged gets no box but a hatched column
     marked "all diverged", one with fewer than :data:`MIN_BOX` survivors shows them as points;
-    with ``ymax``, values above it are counted at the top."""
+    with ``ymax``, values above it are counted at the top. ``titles``: {scenario: panel
+    title} (default: the scenario's name)."""
     ctrls = list(dict.fromkeys(best.controller))
     scen = list(dict.fromkeys(best.sort_values("scenario_index").scenario))
     conds = CONDITIONS
@@ -85,7 +87,7 @@ def boxes(best: pd.DataFrame, column: str, ylabel: str, title: str, path: Path,
         ax.set_xticks([5 * i + 1.5 for i in range(len(ctrls))])
         ax.set_xlim(-1, 5 * len(ctrls) - 1)
         ax.set_xticklabels(ctrls)
-        ax.set_title(name, fontsize=10)
+        ax.set_title((titles or {}).get(name, name), fontsize=10)
         ax.grid(alpha=0.3, axis="y")
         for x, k in notes:
             ax.annotate(f"{k}\ndiv.", (x, 0), xycoords=("data", "axes fraction"),

@@ -28,6 +28,7 @@ from twmr_core import RobotParams
 
 from ...robustness import OUT_FILE, SUCCESS_TOL, summarize
 from ...storage import read_meta
+from ...tables import scenario_label
 from ..figures.robustness import CONDITION_LABELS, boxes, success_bars
 from ..markdown import md_table, pct, short
 
@@ -216,16 +217,18 @@ def experiment_section(path: Path, out_dir: Path) -> str:
     lines.append(f"CSV: [tables/{stem}_summary.csv](tables/{stem}_summary.csv), per scenario: "
                  f"[tables/{stem}_scenarios.csv](tables/{stem}_scenarios.csv)\n")
 
+    titles = {sc["name"]: scenario_label(sc["trajectory"], sc["q0"])
+              for sc in cfg.get("scenarios") or [] if "name" in sc}
     figs = [
         (boxes(best, "rms_e_pos", "RMS e_pos [m]",
                 f"{exp_title}: RMS position error over {n_draws} perturbed robots x scenarios",
-                fig_dir / f"{stem}_rms_e_pos.png"),
+                fig_dir / f"{stem}_rms_e_pos.png", titles=titles),
          "RMS e_pos over the draws, per scenario and controller (best run), for the four "
          "conditions"),
         (boxes(best, "max_abs_tau", "max |τ| commanded [N m]",
                 f"{exp_title}: peak commanded wheel torque over the draws",
                 fig_dir / f"{stem}_max_tau.png", hline=tau_max,
-                hlabel=f"τ_max = {tau_max:g} N m", ymax=1e9),
+                hlabel=f"τ_max = {tau_max:g} N m", ymax=1e9, titles=titles),
          "Peak commanded wheel torque over the draws (dashed: the actuator limit; "
          "'k ↑': k runs above the top of the axis, 10^9 N m)"),
         (success_bars(summ, f"{exp_title}\nsuccess rate per evaluation condition (final "
