@@ -138,9 +138,11 @@ _METRICS = {
     "settling_time": "first time after which e_pos stays within max(2 % of its peak, 1 mm); "
                      "NaN if the last sample is outside",
     "itae": "Σ t_k (|x_e| + |y_e| + |e_θ| + |v_c − v| + |ω_c − ω|) dt over k < n (SPEC §7; "
-            "mixes m, rad, m/s, rad/s); the penalty (1e12) when the run diverged",
-    "iae": "Σ (|x_e| + |y_e| + |e_θ| + |v_c − v| + |ω_c − ω|) dt (the terms of itae)",
-    "ise": "Σ (x_e² + y_e² + e_θ² + (v_c − v)² + (ω_c − ω)²) dt (the terms of itae, squared)",
+            "mixes m, rad, m/s, rad/s); the penalty (1e12 by default) when the run diverged",
+    "iae": "Σ (|x_e| + |y_e| + |e_θ| + |v_c − v| + |ω_c − ω|) dt (the terms of itae; the "
+           "penalty when diverged)",
+    "ise": "Σ (x_e² + y_e² + e_θ² + (v_c − v)² + (ω_c − ω)²) dt (itae's terms squared; the "
+           "penalty when diverged)",
     "effort": "Σ (τ_r² + τ_l²) dt of the applied wheel torques",
     "max_abs_tau": "largest |commanded wheel torque| of the run (before saturation)",
     "saturated_samples": "number of samples at which a wheel torque (or motor voltage) was "
@@ -205,7 +207,8 @@ _OTHER = {
     "elite": ("-", "int64", "best-ever individuals copied unchanged into every generation"),
     "best_fitness": ("-", "float64", "fitness of the run's best individual (weighted sum of the "
                                      "experiment's metric over its fitness scenarios; lower is "
-                                     "better; ≥ 1e12 when a scenario diverged)"),
+                                     "better; ≥ the penalty, 1e12 by default, when a scenario "
+                                     "diverged)"),
     "n_evaluations": ("-", "int64", "fitness evaluations the run made"),
     "generations_done": ("-", "int64", "generations completed (0 = the initial population)"),
     "wall_s": ("s", "float64", "wall time of the run"),
@@ -222,8 +225,8 @@ _OTHER = {
     "best": ("-", "float64", "best fitness found so far (the hall of fame's best)"),
     "n_penalized": ("-", "int64", "individuals of the population for which some fitness "
                                   "scenario diverged"),
-    "fitness": ("-", "float64", "fitness of this individual (lower is better; ≥ 1e12 when a "
-                                "scenario diverged)"),
+    "fitness": ("-", "float64", "fitness of this individual (lower is better; ≥ the penalty, "
+                                "1e12 by default, when a scenario diverged)"),
     "scenario": ("", "str", "scenario key: '<trajectory> [x0, y0, θ0]', θ0 to 4 digits"),
     "scenario_label": ("", "str", "readable scenario name, θ0 as a multiple of π: 'line [2, 1, "
                                   "π/2]'"),
