@@ -6,7 +6,7 @@ a loaded machine moves both alike. Times are the best of several repeats (wall c
 Sections
 --------
 kernel      ns per individual-step: the fast SIMD batch kernel (twmr_core.fast) against the
-            jitted reference loop (simulation._run through _batch), against _run.py_func (the
+            jitted reference loop (kernels.reference._run through _batch), against _run.py_func (the
             Python loop calling jitted helpers) and against pure Python (a subprocess with
             NUMBA_DISABLE_JIT=1); the last two on a short horizon
 population  one population (30 x the four thesis scenarios x 5 s = 600,000 individual-steps):
@@ -161,7 +161,7 @@ class _Timed:
 
 _PURE_PYTHON = """
 import json, time, numpy as np
-from twmr_core.simulation import Scenario, evaluate_batch
+from twmr_core import Scenario, evaluate_batch
 from twmr_core.params import DEFAULT_GAINS
 sc = [Scenario("eight", (1.0, 2.0, 1.5707963267948966), T={T})]
 g = np.array([DEFAULT_GAINS["afsmc"]])
@@ -176,8 +176,9 @@ print(json.dumps({{"seconds": best, "steps": sc[0].n}}))
 
 
 def _kernel_section(tab, packed, repeats, quick):
+    from twmr_core import N_LOG, Scenario, evaluate_batch
+    from twmr_core.kernels.reference import _run
     from twmr_core.params import DEFAULT_GAINS, ControllerOptions, RobotParams, controller_code
-    from twmr_core.simulation import N_LOG, Scenario, _run, evaluate_batch
 
     n_ind = 30
     steps = n_ind * int(packed.ns.sum())
@@ -218,7 +219,7 @@ def _kernel_section(tab, packed, repeats, quick):
 
 def _population_section(tab, packed, nominal, options, repeats):
     from pipeline.parallel import BatchEvaluator
-    from twmr_core.simulation import evaluate_batch
+    from twmr_core import evaluate_batch
 
     genes = _population("afsmc", 30, seed=1)
     steps = genes.shape[0] * int(packed.ns.sum())
@@ -301,7 +302,7 @@ def _ga_section(tab, exp, evaluators, quick):
 
 
 def _scaling_section(tab, scenarios_fn, nominal, options, quick):
-    from twmr_core.simulation import pack_scenarios
+    from twmr_core import pack_scenarios
 
     pops = (30, 100, 300) if quick else (30, 300, 3000)
     horizons = (1.0, 2.0, 4.0) if quick else (5.0, 10.0, 20.0)
@@ -335,7 +336,7 @@ _COMPILE = """
 import json, time
 t0 = time.perf_counter()
 import numpy as np
-from twmr_core.simulation import THESIS_SCENARIOS, Scenario, evaluate_batch
+from twmr_core import THESIS_SCENARIOS, Scenario, evaluate_batch
 from twmr_core.params import DEFAULT_GAINS
 t_import = time.perf_counter() - t0
 sc = [Scenario(s.trajectory, s.q0, T=0.01) for s in THESIS_SCENARIOS]
@@ -350,7 +351,7 @@ print(json.dumps(out))
 
 _RSS = """
 import json, resource, numpy as np
-from twmr_core.simulation import THESIS_SCENARIOS, evaluate_batch, pack_scenarios
+from twmr_core import THESIS_SCENARIOS, evaluate_batch, pack_scenarios
 from twmr_core.params import DEFAULT_GAINS
 
 
@@ -424,8 +425,8 @@ def run(args) -> int:
     from pipeline.errors import UserError
     from pipeline.parallel import BatchEvaluator
     from pipeline.storage import provenance, write_table
-    from twmr_core import fast
-    from twmr_core.simulation import THESIS_SCENARIOS, Scenario, pack_scenarios
+    from twmr_core import THESIS_SCENARIOS, Scenario, pack_scenarios
+    from twmr_core.kernels import fast
 
     if args.repeats < 1:
         raise UserError(f"--repeats must be >= 1, got {args.repeats}")

@@ -27,11 +27,16 @@ try:  # Python >= 3.11
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-from twmr_core.disturbances import make_disturbance, measurement_noise
+from twmr_core.disturbances import (
+    DISTURBANCE_KINDS,
+    DisturbanceSpec,
+    make_disturbance,
+    measurement_noise,
+)
 from twmr_core.metrics import M_DIVERGED, METRIC_NAMES
 from twmr_core.params import CONTROLLERS, GENE_NAMES, ControllerOptions, RobotParams
 from twmr_core.references import TRAJECTORIES
-from twmr_core.simulation import Scenario
+from twmr_core.scenario import Scenario
 
 
 class ConfigError(ValueError):
@@ -75,7 +80,6 @@ ROBUST_MODES = ("none", "mean", "worst")
 CROSSOVERS = ("sbx", "blend")
 MUTATIONS = ("polynomial", "gaussian")
 SELECTIONS = ("tournament",)
-DISTURBANCE_KINDS = ("none", "step", "sinusoid", "random")
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 
 
@@ -175,38 +179,6 @@ class FitnessSettings:
     def as_dict(self) -> dict:
         d = asdict(self)
         d["weights"] = list(self.weights)
-        return d
-
-
-@dataclass(frozen=True)
-class DisturbanceSpec:
-    """``[disturbance]``: torque disturbance of every scenario (twmr_core.disturbances).
-
-    kind : 'none', 'step', 'sinusoid' or 'random' (band-limited noise)
-    amplitude : (tau_dv [N], tau_domega [N m]) of a step or sinusoid
-    t0 : step time [s]; freq : sinusoid frequency [Hz]; phase : [rad]
-    std : (tau_dv [N], tau_domega [N m]) standard deviation of a random disturbance
-    cutoff : corner frequency of the random disturbance [Hz]
-    """
-
-    kind: str = "none"
-    amplitude: tuple = (0.0, 0.0)
-    t0: float = 1.0
-    freq: float = 1.0
-    phase: float = 0.0
-    std: tuple = (0.0, 0.0)
-    cutoff: float = 2.0
-
-    def as_dict(self) -> dict:
-        d = asdict(self)
-        d["amplitude"], d["std"] = list(self.amplitude), list(self.std)
-        return d
-
-    def scaled(self, factor: float) -> dict:
-        """The ``make_disturbance`` spec with amplitude and std multiplied by ``factor``."""
-        d = self.as_dict()
-        d["amplitude"] = [factor * a for a in self.amplitude]
-        d["std"] = [factor * s for s in self.std]
         return d
 
 
@@ -344,10 +316,9 @@ class Experiment:
         are the same for every individual, generation and GA seed.
         """
         rng = np.random.default_rng(self.fitness.draw_seed)
-        spec = self.disturbance.as_dict()
         out = []
         for s in self.scenarios:
-            dist = make_disturbance(spec, s.n, s.dt, rng)
+            dist = make_disturbance(self.disturbance, s.n, s.dt, rng)
             noise = measurement_noise(s.n, rng, self.noise.std) if self.noise.active else None
             out.append(s.build(plant=self.plant, disturbance=dist, noise=noise))
         return out

@@ -22,8 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from twmr_core import ControllerOptions, RobotParams, evaluate_batch
-from twmr_core.simulation import PackedScenarios
+from twmr_core import ControllerOptions, PackedScenarios, RobotParams, evaluate_batch
 
 BACKENDS = ("threading", "loky", "dask")
 

@@ -17,10 +17,16 @@ import math
 import os
 from pathlib import Path
 
-from twmr_core import GENE_NAMES, PUBLIC_COLUMNS, RobotParams, Scenario, simulate
+from twmr_core import (
+    COLUMN_UNITS,
+    GENE_NAMES,
+    PUBLIC_COLUMNS,
+    RobotParams,
+    Scenario,
+    simulate,
+)
 from twmr_core.params import CONTROLLERS, DEFAULT_GAINS, ControllerOptions
 from twmr_core.references import TRAJECTORIES
-from twmr_core.simulation import COLUMN_UNITS
 
 from .errors import UserError
 from .storage import provenance, write_table

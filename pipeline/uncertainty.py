@@ -37,7 +37,7 @@ import numpy as np
 
 from twmr_core.disturbances import make_disturbance, measurement_noise
 from twmr_core.params import RobotParams
-from twmr_core.simulation import Scenario
+from twmr_core.scenario import Scenario
 
 if TYPE_CHECKING:
     from .config import Experiment

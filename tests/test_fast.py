@@ -1,4 +1,4 @@
-"""The fast SIMD batch kernel (twmr_core.fast) against the reference step loop (simulation._run).
+"""The fast SIMD batch kernel (kernels.fast) against the reference step loop (reference._run).
 
 Only agreement is tested here, never speed (that is `twmr bench`).
 
@@ -18,11 +18,12 @@ import os
 import numpy as np
 import pytest
 
-from twmr_core import fast
+from twmr_core import THESIS_SCENARIOS, Scenario, evaluate_batch, pack_scenarios
+from twmr_core.batch import run_fast
 from twmr_core.disturbances import sinusoid, step
+from twmr_core.kernels import fast, libm
 from twmr_core.metrics import METRIC_NAMES
 from twmr_core.params import DEFAULT_GAINS, TABLE_4_1, ControllerOptions, RobotParams
-from twmr_core.simulation import THESIS_SCENARIOS, Scenario, evaluate_batch, pack_scenarios
 
 RTOL = 1e-9
 ATOL = 1e-12  # [m, rad, ...]: a physically negligible floor for metrics that converge to 0
@@ -157,19 +158,19 @@ def test_result_does_not_depend_on_the_batch_or_the_thread_split():
     np.testing.assert_array_equal(alone, whole[[0, 33, 69]])
     opts = ControllerOptions()
     out = np.zeros_like(whole)
-    fast.run_batch(1, gains, opts.to_array(), opts.membership, RobotParams().to_array(), packed,
+    run_fast(1, gains, opts.to_array(), opts.membership, RobotParams().to_array(), packed,
                    out, n_threads=3)
     np.testing.assert_array_equal(out, whole)
 
 
 def test_out_of_range_lanes_fall_back_to_the_reference_kernel():
     # |theta| > TH_LIM from the start: every lane is redone with _run, bit for bit
-    scen = [Scenario("line", (0.0, 0.0, 2.0 * fast.TH_LIM))]
+    scen = [Scenario("line", (0.0, 0.0, 2.0 * libm.TH_LIM))]
     gains = random_gains("smc", 5, 7)
     opts = ControllerOptions()
     packed = pack_scenarios(scen)
     out = np.zeros((5, 1, len(METRIC_NAMES)))
-    n_redo = fast.run_batch(0, gains, opts.to_array(), opts.membership,
+    n_redo = run_fast(0, gains, opts.to_array(), opts.membership,
                             RobotParams().to_array(), packed, out)
     assert n_redo == 5
     np.testing.assert_array_equal(out, evaluate_batch("smc", gains, scen, kernel="plain"))
@@ -178,13 +179,13 @@ def test_out_of_range_lanes_fall_back_to_the_reference_kernel():
 def test_fast_spins_take_the_exact_stage_headings():
     """Two converging runs whose |omega| passes 785 rad/s: some RK4 steps rotate by more than
     D_LIM and are redone with _sincos of the stage headings."""
-    from twmr_core.simulation import simulate
+    from twmr_core import simulate
 
     gains = random_gains("afsmc", 40, 1)[[2, 33]]
     scen = [THESIS_SCENARIOS[3]]
     for g in gains:
         omega = simulate("afsmc", g, scen[0]).column("omega")
-        assert np.abs(omega).max() * 1e-3 > fast.D_LIM  # the redo path is exercised
+        assert np.abs(omega).max() * 1e-3 > libm.D_LIM  # the redo path is exercised
     plain = evaluate_batch("afsmc", gains, scen, kernel="plain")
     assert conditioned("afsmc", gains, scen, plain).all()
     assert_agree(evaluate_batch("afsmc", gains, scen, kernel="fast"), plain)
@@ -206,20 +207,20 @@ def test_auto_falls_back_where_fast_does_not_apply():
 
 def test_elementary_functions_are_within_an_ulp_or_two():
     rng = np.random.default_rng(8)
-    x = np.concatenate([rng.uniform(-10, 10, 20000), rng.uniform(-fast.TH_LIM, fast.TH_LIM, 2000)])
-    c, s = np.array([fast._sincos(v) for v in x]).T
+    x = np.concatenate([rng.uniform(-10, 10, 20000), rng.uniform(-libm.TH_LIM, libm.TH_LIM, 2000)])
+    c, s = np.array([libm._sincos(v) for v in x]).T
     # absolute error against the unit scale of sine and cosine
     assert np.max(np.abs(c - np.cos(x))) < 4e-16 and np.max(np.abs(s - np.sin(x))) < 4e-16
-    d = rng.uniform(-fast.D_LIM, fast.D_LIM, 5000)
-    assert np.max(np.abs(np.array([fast._kcos(v) for v in d]) - np.cos(d))) < 2.3e-16
-    assert np.max(np.abs(np.array([fast._ksin(v) for v in d]) - np.sin(d))
+    d = rng.uniform(-libm.D_LIM, libm.D_LIM, 5000)
+    assert np.max(np.abs(np.array([libm._kcos(v) for v in d]) - np.cos(d))) < 2.3e-16
+    assert np.max(np.abs(np.array([libm._ksin(v) for v in d]) - np.sin(d))
                   / np.spacing(np.abs(np.sin(d)))) <= 2
     e = np.concatenate([rng.uniform(-700, 700, 20000), rng.uniform(-5, 5, 20000)])
-    y = np.array([fast._exp(v) for v in e])
+    y = np.array([libm._exp(v) for v in e])
     assert np.max(np.abs(y - np.exp(e)) / np.spacing(np.exp(e))) <= 2
-    assert fast._exp(-800.0) == 0.0 and fast._exp(720.0) == math.inf
-    assert math.isnan(fast._exp(math.nan)) and fast._exp(0.0) == 1.0
-    assert np.isfinite(fast._exp(709.7)) and fast._exp(-744.0) > 0.0
+    assert libm._exp(-800.0) == 0.0 and libm._exp(720.0) == math.inf
+    assert math.isnan(libm._exp(math.nan)) and libm._exp(0.0) == 1.0
+    assert np.isfinite(libm._exp(709.7)) and libm._exp(-744.0) > 0.0
 
 
 def _has_avx2() -> bool:

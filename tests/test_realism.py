@@ -17,7 +17,13 @@ from twmr_core import (
     simulate,
 )
 from twmr_core.controllers import inverse_computed_torque, npid_gain
-from twmr_core.disturbances import band_limited, make_disturbance, measurement_noise, step
+from twmr_core.disturbances import (
+    DisturbanceSpec,
+    band_limited,
+    make_disturbance,
+    measurement_noise,
+    step,
+)
 from twmr_core.model import simulate_open_loop
 
 SAT = RobotParams(saturation=True)          # tau_max = 20.45 N m, Table 3.1
@@ -227,7 +233,7 @@ def test_same_seed_same_disturbance_and_noise():
         rng = np.random.default_rng(seed)
         return (band_limited(n, dt, rng, std=(30.0, 5.0), cutoff=2.0),
                 measurement_noise(n, rng, std=(1e-3, 1e-3, 1e-3, 1e-2, 1e-2)),
-                make_disturbance({"kind": "random", "std": (10.0, 1.0)}, n, dt, rng))
+                make_disturbance(DisturbanceSpec("random", std=(10.0, 1.0)), n, dt, rng))
 
     a, b, c = draw(11), draw(11), draw(12)
     for x, y, z in zip(a, b, c, strict=True):

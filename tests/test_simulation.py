@@ -14,6 +14,7 @@ from conftest import CHECK_Q0
 
 from twmr_core import (
     METRIC_NAMES,
+    N_LOG,
     THESIS_GAINS,
     THESIS_SCENARIOS,
     ControllerOptions,
@@ -24,8 +25,8 @@ from twmr_core import (
     pack_scenarios,
     simulate,
 )
+from twmr_core.kernels.reference import _run
 from twmr_core.metrics import metrics_from_series
-from twmr_core.simulation import N_LOG, _run
 
 
 def test_spec_check_value(check_run):

@@ -8,7 +8,12 @@ v [m/s], omega [rad/s]). Random draws come only from the ``numpy.random.Generato
 
 from __future__ import annotations
 
+import math
+from dataclasses import asdict, dataclass, replace
+
 import numpy as np
+
+DISTURBANCE_KINDS = ("none", "step", "sinusoid", "random")
 
 
 def half_step_times(n: int, dt: float) -> np.ndarray:
@@ -57,24 +62,72 @@ def measurement_noise(n: int, rng: np.random.Generator, std=(0.0,) * 5) -> np.nd
     return rng.standard_normal((n + 1, 5)) * std[None, :]
 
 
-def make_disturbance(spec: dict | None, n: int, dt: float,
-                     rng: np.random.Generator | None = None) -> np.ndarray | None:
-    """Build a disturbance array from a config mapping, or None for no disturbance.
+@dataclass(frozen=True)
+class DisturbanceSpec:
+    """A torque disturbance of (3.80), (3.85), the ``[disturbance]`` table of an experiment.
 
-    ``spec`` keys: ``kind`` in {'none', 'step', 'sinusoid', 'random'}; ``amplitude``
-    (tau_dv [N], tau_domega [N m]) for step and sinusoid, ``std`` for random; ``t0`` [s] (step),
-    ``freq`` [Hz] and ``phase`` [rad] (sinusoid), ``cutoff`` [Hz] (random).
+    Attributes
+    ----------
+    kind : {'none', 'step', 'sinusoid', 'random'} — 'random' is band-limited noise
+    amplitude : (tau_dv [N], tau_domega [N m]) of a step or sinusoid
+    t0 : float — step time [s]
+    freq : float — sinusoid frequency [Hz]
+    phase : float — sinusoid phase [rad]
+    std : (tau_dv [N], tau_domega [N m]) — standard deviation of a random disturbance
+    cutoff : float — corner frequency of the random disturbance [Hz]
     """
-    if not spec or spec.get("kind", "none") == "none":
+
+    kind: str = "none"
+    amplitude: tuple = (0.0, 0.0)
+    t0: float = 1.0
+    freq: float = 1.0
+    phase: float = 0.0
+    std: tuple = (0.0, 0.0)
+    cutoff: float = 2.0
+
+    def __post_init__(self):
+        if self.kind not in DISTURBANCE_KINDS:
+            raise ValueError(f"unknown disturbance kind {self.kind!r}; choose "
+                             f"{', '.join(DISTURBANCE_KINDS)}")
+        for name in ("amplitude", "std"):
+            val = tuple(float(x) for x in getattr(self, name))
+            if len(val) != 2 or not all(math.isfinite(x) for x in val):
+                raise ValueError(f"DisturbanceSpec.{name} must be 2 finite numbers "
+                                 f"(tau_dv [N], tau_domega [N m]), got {getattr(self, name)!r}")
+            object.__setattr__(self, name, val)
+        for name in ("t0", "freq", "phase", "cutoff"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"DisturbanceSpec.{name} must be finite, "
+                                 f"got {getattr(self, name)!r}")
+        if self.t0 < 0 or self.freq < 0 or min(self.std) < 0 or not self.cutoff > 0:
+            raise ValueError(f"DisturbanceSpec needs t0 >= 0, freq >= 0, std >= 0 and "
+                             f"cutoff > 0, got {self!r}")
+
+    def as_dict(self) -> dict:
+        """The canonical mapping (tuples as lists), as experiment files and hashes see it."""
+        d = asdict(self)
+        d["amplitude"], d["std"] = list(self.amplitude), list(self.std)
+        return d
+
+    def scaled(self, factor: float) -> DisturbanceSpec:
+        """The same disturbance with amplitude and std multiplied by ``factor`` [-]."""
+        return replace(self, amplitude=tuple(factor * a for a in self.amplitude),
+                       std=tuple(factor * s for s in self.std))
+
+
+def make_disturbance(spec: DisturbanceSpec | None, n: int, dt: float,
+                     rng: np.random.Generator | None = None) -> np.ndarray | None:
+    """The disturbance array of ``spec`` on the half-step grid of n steps of dt [s], shape
+    (2n + 1, 2), or None for no disturbance (``spec`` None or of kind 'none').
+
+    ``rng`` is required for a 'random' disturbance.
+    """
+    if spec is None or spec.kind == "none":
         return None
-    kind = spec["kind"]
-    if kind == "step":
-        return step(n, dt, spec.get("amplitude", (0.0, 0.0)), spec.get("t0", 1.0))
-    if kind == "sinusoid":
-        return sinusoid(n, dt, spec.get("amplitude", (0.0, 0.0)), spec.get("freq", 1.0),
-                        spec.get("phase", 0.0))
-    if kind == "random":
-        if rng is None:
-            raise ValueError("a random disturbance needs a numpy Generator (a seed)")
-        return band_limited(n, dt, rng, spec.get("std", (0.0, 0.0)), spec.get("cutoff", 2.0))
-    raise ValueError(f"unknown disturbance kind {kind!r}; choose none, step, sinusoid or random")
+    if spec.kind == "step":
+        return step(n, dt, spec.amplitude, spec.t0)
+    if spec.kind == "sinusoid":
+        return sinusoid(n, dt, spec.amplitude, spec.freq, spec.phase)
+    if rng is None:
+        raise ValueError("a random disturbance needs a numpy Generator (a seed)")
+    return band_limited(n, dt, rng, spec.std, spec.cutoff)

@@ -1,9 +1,13 @@
-"""Metrics of one run (SPEC §8): names, their place in the kernel's output, and a NumPy
+"""Metrics of one run (SPEC §8): names, their place in the kernel's output, the per-sample
+costs, the divergence test and the final metrics that both kernels share, and a NumPy
 recomputation from a logged time series (used to cross-check the kernel's one-pass sums)."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 
 METRIC_NAMES = (
     "rms_e_x", "rms_e_y", "rms_e_theta", "rms_e_pos",
@@ -28,6 +32,65 @@ METRIC_UNITS = {
 
 SETTLE_FRACTION = 0.02  # band: 2 % of the peak ...
 SETTLE_FLOOR = 1e-3     # ... or 1 mm, whichever is larger [m]
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def sample_costs(x_e, y_e, e_th, ev, ew, t, dt):
+    """The ITAE, IAE and ISE increments of sample k at t = k dt [s] (SPEC §8): the errors x_e,
+    y_e [m], theta_e [rad] and the velocity-loop errors ev [m/s], ew [rad/s], summed unweighted."""
+    esum = abs(x_e) + abs(y_e) + abs(e_th) + abs(ev) + abs(ew)
+    return (t * esum * dt, esum * dt,
+            (x_e * x_e + y_e * y_e + e_th * e_th + ev * ev + ew * ew) * dt)
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def in_bounds(x, y, th, v, w, v_c, w_c, max_state):
+    """The divergence test after a step: False when the state (x, y [m], theta [rad], v [m/s],
+    omega [rad/s]) is not finite or |x|, |y|, |v|, |omega| or the command |v_c|, |omega_c| is
+    beyond ``max_state`` (a blown-up command diverges even where a torque limit keeps the plant
+    finite)."""
+    return (math.isfinite(x) & math.isfinite(y) & math.isfinite(th) & math.isfinite(v)
+            & math.isfinite(w) & (abs(x) <= max_state) & (abs(y) <= max_state)
+            & (abs(v) <= max_state) & (abs(w) <= max_state) & (abs(v_c) <= max_state)
+            & (abs(w_c) <= max_state))
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def finish_metrics(met, n_done, dt, diverged, penalty, sx2, sy2, sth2, sp2, peak, peak_t,
+                   last_out, itae, iae, ise, effort, max_tau, n_sat, chat, guards, e_pos):
+    """Write the SPEC §8 metrics of a run into ``met`` (shape (N_METRICS,)) from its sums.
+
+    n_done : samples taken; dt [s]; diverged : bool; penalty : the ITAE, IAE and ISE of a
+    diverged run; sx2 .. sp2 : sums of squared e_x, e_y, e_theta, e_pos; peak [m], peak_t [s];
+    last_out : the last sample with e_pos above the final band max(2 % peak, 1 mm), -1 if none;
+    itae, iae, ise, effort, max_tau, n_sat, chat, guards : the running sums and counts;
+    e_pos : the last sample's position error [m].
+    """
+    nd = float(n_done)
+    met[M_RMS_EX] = math.sqrt(sx2 / nd)
+    met[M_RMS_EY] = math.sqrt(sy2 / nd)
+    met[M_RMS_ETH] = math.sqrt(sth2 / nd)
+    met[M_RMS_EPOS] = math.sqrt(sp2 / nd)
+    met[M_PEAK] = peak
+    met[M_PEAK_T] = peak_t
+    if diverged or last_out == n_done - 1:
+        met[M_SETTLE] = np.nan
+    elif last_out < 0:
+        met[M_SETTLE] = 0.0
+    else:
+        met[M_SETTLE] = (last_out + 1) * dt
+    if diverged:
+        met[M_ITAE], met[M_IAE], met[M_ISE] = penalty, penalty, penalty
+    else:
+        met[M_ITAE], met[M_IAE], met[M_ISE] = itae, iae, ise
+    met[M_EFFORT] = effort
+    met[M_MAXTAU] = max_tau
+    met[M_NSAT] = n_sat
+    met[M_CHAT] = chat
+    met[M_DIVERGED] = 1.0 if diverged else 0.0
+    met[M_GUARD] = guards
+    met[M_FINAL] = e_pos
+    met[M_NSAMP] = nd
 
 
 def settling_time(t: np.ndarray, e_pos: np.ndarray) -> float:

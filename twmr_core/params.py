@@ -44,7 +44,12 @@ GENE_NAMES = {
             "kp1", "ki1", "kd1", "kp2", "ki2", "kd2"),
     "kanayama": ("kx", "ky", "ktheta", "kp1", "ki1", "kd1", "kp2", "ki2", "kd2"),
 }
-N_GAINS = 11  # the kernel's gain vector: 5 kinematic slots, then the 6 NPID gains
+# The kernel's gain vector: 5 kinematic slots, then the 6 NPID gains. Kanayama's kx, ky, ktheta
+# take the lambda slots (its k1, k2 slots stay 0).
+G_LAM1, G_LAM2, G_LAM3, G_K1, G_K2 = 0, 1, 2, 3, 4
+G_KX, G_KY, G_KTH = G_LAM1, G_LAM2, G_LAM3
+G_KP1, G_KI1, G_KD1, G_KP2, G_KI2, G_KD2 = 5, 6, 7, 8, 9, 10
+N_GAINS = 11
 
 # Thesis Tables 5.1 (SMC) and 5.2 (AFSMC).
 THESIS_GAINS = {
@@ -259,6 +264,6 @@ def gains_to_kernel(controller: str, genes) -> np.ndarray:
     if controller != "kanayama":
         return np.ascontiguousarray(g)
     out = np.zeros(g.shape[:-1] + (N_GAINS,))
-    out[..., :3] = g[..., :3]
-    out[..., 5:] = g[..., 3:]
+    out[..., G_KX:G_KTH + 1] = g[..., :3]
+    out[..., G_KP1:] = g[..., 3:]
     return out

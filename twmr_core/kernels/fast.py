@@ -1,6 +1,6 @@
 """Fast batch evaluator: the SPEC §7 step loop over a population, vectorised across individuals.
 
-This is an optimised re-implementation of :func:`twmr_core.simulation._run` for the common GA
+This is an optimised re-implementation of :func:`twmr_core.kernels.reference._run` for the common GA
 configuration (no DC motor, no measurement noise; disturbance, saturation and anti-windup are
 supported). The reference kernel stays the definition; this one must agree with it to rounding.
 
@@ -33,7 +33,7 @@ computed torque, limits and metrics; RK4. A lane whose RK4 stage rotation |h k_o
 ``D_LIM`` (|omega| beyond about 785 rad/s at dt = 1 ms) redoes that step with ``_sincos`` of the
 stage headings themselves. A lane whose heading leaves the range of the reduction (|theta| >
 ``TH_LIM`` = 1.6e6 rad) is dropped from the block and its whole run is redone with the reference
-kernel ``simulation._run``. A diverged lane is finished at once, as the reference stops, and
+kernel ``reference._run``. A diverged lane is finished at once, as the reference stops, and
 then idles on a benign state. The settling time is tracked online (see ``_finish``), so memory
 is O(individuals x scenarios): no time series is stored.
 
@@ -49,32 +49,30 @@ import math
 import numpy as np
 from numba import njit
 
-from .metrics import (
-    M_CHAT,
-    M_DIVERGED,
-    M_EFFORT,
-    M_FINAL,
-    M_GUARD,
-    M_IAE,
-    M_ISE,
-    M_ITAE,
-    M_MAXTAU,
-    M_NSAMP,
-    M_NSAT,
-    M_PEAK,
-    M_PEAK_T,
-    M_RMS_EPOS,
-    M_RMS_ETH,
-    M_RMS_EX,
-    M_RMS_EY,
-    M_SETTLE,
+from ..controllers import (
+    accel_from_torque,
+    afsmc_law,
+    anti_windup,
+    body_frame,
+    kanayama,
+    npid_exponent,
+    npid_update,
+    pid_output,
+    reaching_law,
+    sliding_terms,
+    torque_from_accel,
+)
+from ..metrics import (
     N_METRICS,
     SETTLE_FLOOR,
     SETTLE_FRACTION,
+    finish_metrics,
+    in_bounds,
+    sample_costs,
 )
-from .params import (
+from ..params import (
     AFSMC,
-    AW_CLAMP,
+    AW_NONE,
     C_ALPHA,
     C_AW_MODE,
     C_AW_TT,
@@ -88,6 +86,21 @@ from .params import (
     C_PENALTY,
     C_SMC_K1,
     C_SMC_K2,
+    G_K1,
+    G_K2,
+    G_KD1,
+    G_KD2,
+    G_KI1,
+    G_KI2,
+    G_KP1,
+    G_KP2,
+    G_KTH,
+    G_KX,
+    G_KY,
+    G_LAM1,
+    G_LAM2,
+    G_LAM3,
+    N_GAINS,
     P_D,
     P_I,
     P_L,
@@ -98,11 +111,13 @@ from .params import (
     P_TAU_MAX,
     SMC,
 )
-from .references import R_COS, R_SIN, R_TH, R_V, R_W, R_X, R_Y
-from .simulation import N_LOG, _run, split_over_threads
+from ..references import R_COS, R_SIN, R_TH, R_V, R_W, R_X, R_Y
+from ..results import N_LOG
+from .libm import D_LIM, FASTMATH, TH_LIM, _exp, _kcos, _ksin, _sincos
+from .reference import _run
 
 TWO_PI = 2.0 * math.pi
-_FM = {"contract"}  # FMA contraction only: no reassociation, IEEE NaN and inf kept
+_FM = FASTMATH  # FMA contraction only: no reassociation, IEEE NaN and inf kept
 # ... but not in _control: there (and only there, bisected over every kernel) LLVM contracted
 # differently in a process that compiled the kernel than in one that loaded it from the cache
 _FM_CONTROL = False
@@ -121,115 +136,21 @@ W_B2 = 36          # beta_2j
 (W_C, W_S, W_EX, W_EY, W_ETH, W_XE, W_YE, W_VC, W_WC, W_FIXK, W_FIXP, W_DEAD, W_TA,
  W_TB) = range(43, 57)
 NW = 57
-# Rows of the lane gain buffer.
-(G_L1, G_L2, G_L3, G_K1, G_K2, G_KP1, G_KI1, G_KD1, G_KP2, G_KI2, G_KD2,
- G_L1SQ, G_INVL1, G_BC1, G_BC2) = range(15)
-NG = 15
+# Rows of the lane gain buffer: the N_GAINS slots of the kernel gain vector (params.G_*), then
+# lambda1^2, 1/lambda1 and the back-calculation factors 1/(aw_tt ki1), 1/(aw_tt ki2).
+G_L1SQ, G_INVL1, G_BC1, G_BC2 = range(N_GAINS, N_GAINS + 4)
+NG = N_GAINS + 4
+# Slots of the per-run scalars ``cp`` (see ``_consts``): time step, sliding-mode and NPID
+# options, the nominal model (_N, with reciprocals) and the plant (_P).
+(CP_DT, CP_H2, CP_DT6, CP_DEN_EPS, CP_DTG1, CP_DTG2, CP_ALPHA, CP_INV_2D2, CP_NF, CP_INV_FD,
+ CP_MD_N, CP_R_N, CP_M_N, CP_RL_N, CP_I_N, CP_TMAX, CP_AW, CP_INV_RN, CP_INV_MN, CP_L_N,
+ CP_INV_IN, CP_D_P, CP_MD_P, CP_INV_MP, CP_INV_IP, CP_INV_RP, CP_L_P, CP_MAX_STATE, CP_SMC_K1,
+ CP_SMC_K2) = range(30)
+CP_BETA0 = 30  # 14 slots: beta-hat(0) of sigma*_1 rules 1..7, then of sigma*_2
+N_CP = CP_BETA0 + 14
 # Membership table, per (output, rule): a, c, 1/(b - a), 1/(c - b) (see ``_membership``).
 NFZ = 4
 _HUGE = 1e300
-
-TH_LIM = 1.6e6            # |angle| [rad] below which the Cody-Waite reduction is exact
-D_LIM = 0.785             # |rotation| [rad] the kernel polynomials cover (< pi/4)
-
-# pi/2 split for Cody-Waite (fdlibm e_rem_pio2.c): PIO2_1 has 33 bits, so n PIO2_1 is exact
-# for |n| < 2^20, i.e. |x| < 2^20 pi/2 = 1.647e6.
-INV_PIO2 = 6.36619772367581382433e-01
-PIO2_1 = 1.57079632673412561417e+00
-PIO2_1T = 6.07710050650619224932e-11
-# fdlibm k_sin.c / k_cos.c minimax coefficients on [-pi/4, pi/4].
-S1, S2, S3 = -1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04
-S4, S5, S6 = 2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10
-C1, C2, C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05
-C4, C5, C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11
-# exp: x = k ln2 + r, |r| <= ln2 / 2; LN2_HI has trailing zeros so that k LN2_HI is exact.
-LOG2E = 1.44269504088896338700e+00
-LN2_HI = 6.93147180369123816490e-01
-LN2_LO = 1.90821492927058770002e-10
-EXP_LO = -745.1332191019412    # exp(x) rounds to 0 below this [-]
-EXP_HI = 709.782712893384      # exp(x) overflows above this [-]
-_E_OFF = 1100
-# 2^k for k = -1100 .. 1100 (0 below the subnormals, inf above the range)
-_POW2 = np.array([math.ldexp(1.0, k) if k <= 1023 else math.inf
-                  for k in range(-_E_OFF, _E_OFF + 1)])
-
-
-# --------------------------------------------------------------------------------------------
-# Branch-free elementary functions (vectorisable; within about 1 ulp of libm)
-# --------------------------------------------------------------------------------------------
-
-
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
-def _ksin(x):
-    """sin x for |x| <= pi/4 (fdlibm __kernel_sin with a zero tail)."""
-    z = x * x
-    w = z * z
-    r = S2 + z * (S3 + z * S4) + z * w * (S5 + z * S6)
-    return x + z * x * (S1 + z * r)
-
-
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
-def _kcos(x):
-    """cos x for |x| <= pi/4 (fdlibm __kernel_cos with a zero tail)."""
-    z = x * x
-    w = z * z
-    r = z * (C1 + z * (C2 + z * C3)) + w * w * (C4 + z * (C5 + z * C6))
-    hz = 0.5 * z
-    w = 1.0 - hz
-    return w + (((1.0 - w) - hz) + z * r)
-
-
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
-def _sincos(x):
-    """(cos x, sin x) for |x| <= TH_LIM; NaN in, NaN out."""
-    fn = np.floor(x * INV_PIO2 + 0.5)
-    r = (x - fn * PIO2_1) - fn * PIO2_1T
-    s = _ksin(r)
-    c = _kcos(r)
-    q = fn - 4.0 * np.floor(fn * 0.25)  # quadrant 0..3
-    odd = (q == 1.0) | (q == 3.0)
-    sa = c if odd else s
-    ca = s if odd else c
-    sn = -sa if q >= 2.0 else sa
-    cs = -ca if (q == 1.0) | (q == 2.0) else ca
-    return cs, sn
-
-
-# inline="always": this one is past LLVM's own inlining threshold, and a call in a loop
-# body stops the vectoriser
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
-def _exp(x):
-    """exp x, branch-free: Cody-Waite reduction, degree-13 Taylor polynomial, 2^k from a table."""
-    xc = x if x > -746.0 else -746.0  # also maps NaN to a safe table index
-    xc = xc if xc < 710.0 else 710.0
-    k = np.floor(xc * LOG2E + 0.5)
-    r = (xc - k * LN2_HI) - k * LN2_LO
-    p = 1.0 / 6227020800.0
-    p = 1.0 / 479001600.0 + r * p
-    p = 1.0 / 39916800.0 + r * p
-    p = 1.0 / 3628800.0 + r * p
-    p = 1.0 / 362880.0 + r * p
-    p = 1.0 / 40320.0 + r * p
-    p = 1.0 / 5040.0 + r * p
-    p = 1.0 / 720.0 + r * p
-    p = 1.0 / 120.0 + r * p
-    p = 1.0 / 24.0 + r * p
-    p = 1.0 / 6.0 + r * p
-    p = 0.5 + r * p
-    p = 1.0 + r * p
-    p = 1.0 + r * p
-    # 2^k from a table; near the ends of the range scale in two steps, so that p 2^k may be
-    # subnormal or close to the largest double without a spurious 0 or inf
-    ki = int(k)
-    lo = ki < -1000
-    hi = ki > 1000
-    kk = ki + 64 if lo else (ki - 64 if hi else ki)
-    y = p * _POW2[kk + _E_OFF]
-    y = y * 5.421010862427522e-20 if lo else (y * 1.8446744073709552e19 if hi else y)
-    y = 0.0 if x < EXP_LO else y
-    y = math.inf if x > EXP_HI else y
-    return y if x == x else x
-
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
 def _tri(x, a, c, inv_ba, inv_cb):
@@ -242,11 +163,6 @@ def _tri(x, a, c, inv_ba, inv_cb):
     mu = up if up < down else down
     mu = mu if mu < 1.0 else 1.0
     return mu if mu > 0.0 else 0.0
-
-
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
-def _sgn(x):
-    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
 
 # The helpers below are inlined into the SIMD loops. They take and return scalars only: an
@@ -266,29 +182,23 @@ def _errors(x_r, y_r, th_r, cr, sr, x, y, th):
     e_th = a - TWO_PI * np.floor((a + math.pi) * INV_TWO_PI)
     e_th = math.pi if e_th <= -math.pi else e_th
     c, s = _sincos(th)
-    x_e = c * e_x + s * e_y
-    y_e = -s * e_x + c * e_y
+    x_e, y_e = body_frame(c, s, e_x, e_y)
     return e_x, e_y, e_th, c, s, x_e, y_e, cr * c + sr * s, sr * c - cr * s
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
 def _sliding(lam1, lam2, lam3, l1sq, inv_l1, x_e, y_e, e_th, cos_e, sin_e, v_r, w_r, den_eps):
-    """Sliding variables and equivalent control (4.10)-(4.28), as ``controllers.sliding_surface``.
+    """Sliding variables and equivalent control (4.10)-(4.28): ``controllers.sliding_terms`` with
+    the quotients formed by the reciprocals 1/lambda1 (precomputed) and 1/den.
 
     Returns sigma*_1, sigma*_2, v_eq, omega_eq, guard (1.0 where the den guard fired).
     """
-    den = lam2 * x_e + lam3
-    small = abs(den) < den_eps
-    den = (den_eps if den >= 0.0 else -den_eps) if small else den
-    sig2 = lam2 * y_e + lam3 * e_th
-    ss1 = -l1sq * x_e
-    ss2 = l1sq * x_e * y_e - den * sig2
-    a1 = lam1 * v_r * cos_e
-    a2 = lam2 * v_r * sin_e + lam3 * w_r
+    den, ss1, ss2, a1, a2, guard = sliding_terms(lam1, l1sq, lam2, lam3, x_e, y_e, e_th, cos_e,
+                                                 sin_e, v_r, w_r, den_eps)
     inv_den = 1.0 / den
     v_eq = a1 * inv_l1 + (y_e * inv_den) * a2
     w_eq = a2 * inv_den
-    return ss1, ss2, v_eq, w_eq, 1.0 if small else 0.0
+    return ss1, ss2, v_eq, w_eq, guard
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
@@ -325,7 +235,7 @@ def _law_afsmc(mi, mo, gb, fz, cp, rs):
     """
     B = BLOCK
     x_r, y_r, th_r, v_r, w_r, cr, sr = rs
-    den_eps, dtg1, dtg2 = cp[4], cp[5], cp[6]
+    den_eps, dtg1, dtg2 = cp[CP_DEN_EPS], cp[CP_DTG1], cp[CP_DTG2]
     nfix = 0  # lanes whose |theta| is beyond the sine/cosine reduction
     for i in range(B):
         th = mi[W_TH * B + i]
@@ -335,7 +245,7 @@ def _law_afsmc(mi, mo, gb, fz, cp, rs):
         e_x, e_y, e_th, c, s, x_e, y_e, cos_e, sin_e = _errors(
             x_r, y_r, th_r, cr, sr, mi[W_X * B + i], mi[W_Y * B + i], th)
         ss1, ss2, v_eq, w_eq, gfire = _sliding(
-            gb[G_L1 * B + i], gb[G_L2 * B + i], gb[G_L3 * B + i], gb[G_L1SQ * B + i],
+            gb[G_LAM1 * B + i], gb[G_LAM2 * B + i], gb[G_LAM3 * B + i], gb[G_L1SQ * B + i],
             gb[G_INVL1 * B + i], x_e, y_e, e_th, cos_e, sin_e, v_r, w_r, den_eps)
         f1, n0, n1, n2, n3, n4, n5, n6 = _fuzzy(
             ss1, dtg1,
@@ -383,8 +293,8 @@ def _law_afsmc(mi, mo, gb, fz, cp, rs):
         mo[W_XE * B + i] = x_e
         mo[W_YE * B + i] = y_e
         mo[W_GUARD * B + i] = mi[W_GUARD * B + i] + gfire
-        mo[W_VC * B + i] = v_eq - f1 - gb[G_K1 * B + i] * ss1
-        mo[W_WC * B + i] = w_eq - f2 - gb[G_K2 * B + i] * ss2
+        mo[W_VC * B + i] = afsmc_law(v_eq, f1, gb[G_K1 * B + i], ss1)
+        mo[W_WC * B + i] = afsmc_law(w_eq, f2, gb[G_K2 * B + i], ss2)
     return nfix
 
 
@@ -393,7 +303,7 @@ def _law_smc(mi, mo, gb, fz, cp, rs):
     """Steps 1-2 for every lane, SMC with the exponential reaching law (Appendix A4)."""
     B = BLOCK
     x_r, y_r, th_r, v_r, w_r, cr, sr = rs
-    den_eps, alpha = cp[4], cp[7]
+    den_eps, alpha, smc_k1, smc_k2 = cp[CP_DEN_EPS], cp[CP_ALPHA], cp[CP_SMC_K1], cp[CP_SMC_K2]
     nfix = 0  # lanes whose |theta| is beyond the sine/cosine reduction
     for i in range(B):
         th = mi[W_TH * B + i]
@@ -403,7 +313,7 @@ def _law_smc(mi, mo, gb, fz, cp, rs):
         e_x, e_y, e_th, c, s, x_e, y_e, cos_e, sin_e = _errors(
             x_r, y_r, th_r, cr, sr, mi[W_X * B + i], mi[W_Y * B + i], th)
         ss1, ss2, v_eq, w_eq, gfire = _sliding(
-            gb[G_L1 * B + i], gb[G_L2 * B + i], gb[G_L3 * B + i], gb[G_L1SQ * B + i],
+            gb[G_LAM1 * B + i], gb[G_LAM2 * B + i], gb[G_LAM3 * B + i], gb[G_L1SQ * B + i],
             gb[G_INVL1 * B + i], x_e, y_e, e_th, cos_e, sin_e, v_r, w_r, den_eps)
         mo[W_C * B + i] = c
         mo[W_S * B + i] = s
@@ -413,10 +323,10 @@ def _law_smc(mi, mo, gb, fz, cp, rs):
         mo[W_XE * B + i] = x_e
         mo[W_YE * B + i] = y_e
         mo[W_GUARD * B + i] = mi[W_GUARD * B + i] + gfire
-        mo[W_VC * B + i] = (v_eq - gb[G_K1 * B + i] * _exp(alpha * abs(ss1)) * _sgn(ss1)
-                            - cp[30] * ss1)
-        mo[W_WC * B + i] = (w_eq - gb[G_K2 * B + i] * _exp(alpha * abs(ss2)) * _sgn(ss2)
-                            - cp[31] * ss2)
+        mo[W_VC * B + i] = reaching_law(v_eq, gb[G_K1 * B + i], _exp(alpha * abs(ss1)), ss1,
+                                        smc_k1)
+        mo[W_WC * B + i] = reaching_law(w_eq, gb[G_K2 * B + i], _exp(alpha * abs(ss2)), ss2,
+                                        smc_k2)
     return nfix
 
 
@@ -441,8 +351,10 @@ def _law_kanayama(mi, mo, gb, fz, cp, rs):
         mo[W_XE * B + i] = x_e
         mo[W_YE * B + i] = y_e
         mo[W_GUARD * B + i] = mi[W_GUARD * B + i]
-        mo[W_VC * B + i] = v_r * cos_e + gb[G_L1 * B + i] * x_e
-        mo[W_WC * B + i] = w_r + v_r * (gb[G_L2 * B + i] * y_e + gb[G_L3 * B + i] * sin_e)
+        v_c, w_c = kanayama(gb[G_KX * B + i], gb[G_KY * B + i], gb[G_KTH * B + i], x_e, y_e, cos_e,
+                            sin_e, v_r, w_r)
+        mo[W_VC * B + i] = v_c
+        mo[W_WC * B + i] = w_c
     return nfix
 
 
@@ -454,11 +366,12 @@ def _control(mi, mo, gb, cp, k, t):
     sum and difference terms of the plant in rows W_TA, W_TB for ``_rk4``.
     """
     B = BLOCK
-    dt = cp[0]
-    nf, inv_fd, inv_2d2 = cp[10], cp[11], cp[9]
-    md_n, r_n, m_n, rl_n, i_n, tmax = cp[12], cp[13], cp[14], cp[15], cp[16], cp[17]
-    aw, inv_rn, inv_mn, l_n, inv_in = cp[18], cp[19], cp[20], cp[21], cp[22]
-    inv_rp, l_p = cp[27], cp[28]
+    dt = cp[CP_DT]
+    nf, inv_fd, inv_2d2 = cp[CP_NF], cp[CP_INV_FD], cp[CP_INV_2D2]
+    md_n, r_n, m_n, rl_n, i_n = cp[CP_MD_N], cp[CP_R_N], cp[CP_M_N], cp[CP_RL_N], cp[CP_I_N]
+    tmax, aw = cp[CP_TMAX], cp[CP_AW]
+    inv_rn, inv_mn, l_n, inv_in = cp[CP_INV_RN], cp[CP_INV_MN], cp[CP_L_N], cp[CP_INV_IN]
+    inv_rp, l_p = cp[CP_INV_RP], cp[CP_L_P]
     first = k == 0
     for i in range(B):
         v = mi[W_V * B + i]
@@ -472,35 +385,28 @@ def _control(mi, mo, gb, cp, k, t):
         ewp = ew if first else mi[W_EWP * B + i]
         iv_old = mi[W_IV * B + i]
         iw_old = mi[W_IW * B + i]
-        iv = iv_old + dt * _exp(-ev * ev * inv_2d2) * ev
-        iw = iw_old + dt * _exp(-ew * ew * inv_2d2) * ew
-        dv = (mi[W_DV * B + i] + nf * (ev - evp)) * inv_fd
-        dw = (mi[W_DW * B + i] + nf * (ew - ewp)) * inv_fd
+        iv, dv = npid_update(ev, evp, iv_old, mi[W_DV * B + i],
+                             _exp(npid_exponent(ev, inv_2d2, True)), dt, nf, inv_fd, True)
+        iw, dw = npid_update(ew, ewp, iw_old, mi[W_DW * B + i],
+                             _exp(npid_exponent(ew, inv_2d2, True)), dt, nf, inv_fd, True)
         ki1 = gb[G_KI1 * B + i]
         ki2 = gb[G_KI2 * B + i]
-        u_v = gb[G_KP1 * B + i] * ev + ki1 * iv + gb[G_KD1 * B + i] * dv
-        u_w = gb[G_KP2 * B + i] * ew + ki2 * iw + gb[G_KD2 * B + i] * dw
+        u_v = pid_output(gb[G_KP1 * B + i], ki1, gb[G_KD1 * B + i], ev, iv, dv)
+        u_w = pid_output(gb[G_KP2 * B + i], ki2, gb[G_KD2 * B + i], ew, iw, dw)
         # 4. computed torque on the nominal model, then the torque limit (tmax = inf if off)
-        tsum = r_n * (m_n * u_v - md_n * w * w)
-        tdiff = rl_n * (i_n * u_w + md_n * w * v)
-        tr_c = 0.5 * (tsum + tdiff)
-        tl_c = 0.5 * (tsum - tdiff)
+        tr_c, tl_c = torque_from_accel(u_v, u_w, v, w, m_n, i_n, md_n, r_n, rl_n)
         lim_r = abs(tr_c) > tmax
         lim_l = abs(tl_c) > tmax
         tr = math.copysign(tmax, tr_c) if lim_r else tr_c
         tl = math.copysign(tmax, tl_c) if lim_l else tl_c
         limited = lim_r | lim_l
-        if aw != 0.0:
-            uv_eff = ((tr + tl) * inv_rn + md_n * w * w) * inv_mn
-            uw_eff = (l_n * (tr - tl) * inv_rn - md_n * w * v) * inv_in
-            if aw == AW_CLAMP:
-                iv = iv_old if limited and (u_v - uv_eff) * ev > 0.0 else iv
-                iw = iw_old if limited and (u_w - uw_eff) * ew > 0.0 else iw
-            else:
-                bc1 = gb[G_BC1 * B + i]
-                bc2 = gb[G_BC2 * B + i]
-                iv = iv + dt * (uv_eff - u_v) * bc1 if limited and ki1 != 0.0 else iv
-                iw = iw + dt * (uw_eff - u_w) * bc2 if limited and ki2 != 0.0 else iw
+        if aw != AW_NONE:
+            uv_eff, uw_eff = accel_from_torque(tr, tl, v, w, inv_mn, inv_in, md_n, inv_rn, l_n,
+                                               True)
+            iv = anti_windup(aw, limited, iv, iv_old, u_v, uv_eff, ev, ki1, dt,
+                             gb[G_BC1 * B + i], True)
+            iw = anti_windup(aw, limited, iw, iw_old, u_w, uw_eff, ew, ki2, dt,
+                             gb[G_BC2 * B + i], True)
         mo[W_IV * B + i] = iv
         mo[W_IW * B + i] = iw
         mo[W_DV * B + i] = dv
@@ -535,11 +441,10 @@ def _control(mi, mo, gb, cp, k, t):
         atau = max(abs(tr_c), abs(tl_c))
         mt = mi[W_MAXTAU * B + i]
         mo[W_MAXTAU * B + i] = atau if atau > mt else mt
-        esum = abs(x_e) + abs(y_e) + abs(e_th) + abs(ev) + abs(ew)
-        mo[W_ITAE * B + i] = mi[W_ITAE * B + i] + t * esum * dt
-        mo[W_IAE * B + i] = mi[W_IAE * B + i] + esum * dt
-        mo[W_ISE * B + i] = mi[W_ISE * B + i] + (x_e * x_e + y_e * y_e + e_th * e_th + ev * ev
-                                                 + ew * ew) * dt
+        d_itae, d_iae, d_ise = sample_costs(x_e, y_e, e_th, ev, ew, t, dt)
+        mo[W_ITAE * B + i] = mi[W_ITAE * B + i] + d_itae
+        mo[W_IAE * B + i] = mi[W_IAE * B + i] + d_iae
+        mo[W_ISE * B + i] = mi[W_ISE * B + i] + d_ise
         mo[W_EFF * B + i] = mi[W_EFF * B + i] + (tr * tr + tl * tl) * dt
         mo[W_TA * B + i] = (tr + tl) * inv_rp
         mo[W_TB * B + i] = l_p * (tr - tl) * inv_rp
@@ -619,8 +524,9 @@ def _rk4(mi, mo, cp, ds):
     diverged); the caller redoes the former with ``_rk4_lane``."""
     B = BLOCK
     du0, dw0, du1, dw1, du2, dw2 = ds
-    dt, h2, dt6 = cp[0], cp[1], cp[2]
-    d_p, md_p, inv_m, inv_i, mx = cp[23], cp[24], cp[25], cp[26], cp[29]
+    dt, h2, dt6 = cp[CP_DT], cp[CP_H2], cp[CP_DT6]
+    d_p, md_p, inv_m, inv_i = cp[CP_D_P], cp[CP_MD_P], cp[CP_INV_MP], cp[CP_INV_IP]
+    mx = cp[CP_MAX_STATE]
     nbig = 0  # integer counts: a float sum would not vectorise without reassociation
     ndead = 0
     for i in range(B):
@@ -633,10 +539,7 @@ def _rk4(mi, mo, cp, ds):
         mo[W_TH * B + i] = thn
         mo[W_V * B + i] = vn
         mo[W_W * B + i] = wn
-        # a blown-up command is a diverged run even when a torque limit keeps the plant finite
-        ok = (math.isfinite(xn) & math.isfinite(yn) & math.isfinite(thn) & math.isfinite(vn)
-              & math.isfinite(wn) & (abs(xn) <= mx) & (abs(yn) <= mx) & (abs(vn) <= mx)
-              & (abs(wn) <= mx) & (abs(mo[W_VC * B + i]) <= mx) & (abs(mo[W_WC * B + i]) <= mx))
+        ok = in_bounds(xn, yn, thn, vn, wn, mo[W_VC * B + i], mo[W_WC * B + i], mx)
         mo[W_FIXP * B + i] = 1.0 if big else 0.0
         mo[W_DEAD * B + i] = 0.0 if ok else 1.0
         nbig += 1 if big else 0
@@ -650,69 +553,62 @@ def _rk4_lane(mi, mo, cp, ds, i):
     beyond D_LIM); W_FIXP becomes 1 only if a stage heading is beyond TH_LIM."""
     B = BLOCK
     du0, dw0, du1, dw1, du2, dw2 = ds
-    mx = cp[29]
     xn, yn, thn, vn, wn, big = _rk4_math(
         False, mi[W_X * B + i], mi[W_Y * B + i], mi[W_TH * B + i], mi[W_V * B + i],
         mi[W_W * B + i], mo[W_C * B + i], mo[W_S * B + i], mo[W_TA * B + i], mo[W_TB * B + i],
-        du0, dw0, du1, dw1, du2, dw2, cp[0], cp[1], cp[2], cp[23], cp[24], cp[25], cp[26])
+        du0, dw0, du1, dw1, du2, dw2, cp[CP_DT], cp[CP_H2], cp[CP_DT6], cp[CP_D_P], cp[CP_MD_P],
+        cp[CP_INV_MP], cp[CP_INV_IP])
     mo[W_X * B + i] = xn
     mo[W_Y * B + i] = yn
     mo[W_TH * B + i] = thn
     mo[W_V * B + i] = vn
     mo[W_W * B + i] = wn
-    ok = (math.isfinite(xn) and math.isfinite(yn) and math.isfinite(thn)
-          and math.isfinite(vn) and math.isfinite(wn) and abs(xn) <= mx and abs(yn) <= mx
-          and abs(vn) <= mx and abs(wn) <= mx and abs(mo[W_VC * B + i]) <= mx
-          and abs(mo[W_WC * B + i]) <= mx)
+    ok = in_bounds(xn, yn, thn, vn, wn, mo[W_VC * B + i], mo[W_WC * B + i], cp[CP_MAX_STATE])
     mo[W_FIXP * B + i] = 1.0 if big else 0.0
     mo[W_DEAD * B + i] = 0.0 if ok else 1.0
 
 
-N_CP = 46
-
-
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _consts(copt, nom, pl, dt):
-    """The per-run scalars the loops read from ``cp`` (indices as used there)."""
+    """The per-run scalars the loops read from ``cp``, shape (N_CP,), at the CP_* slots."""
     cp = np.zeros(N_CP)
-    cp[0], cp[1], cp[2] = dt, 0.5 * dt, dt / 6.0
-    cp[4] = copt[C_DEN_EPS]
-    cp[5] = dt * copt[C_GAMMA1]
-    cp[6] = dt * copt[C_GAMMA2]
-    cp[7] = copt[C_ALPHA]
+    cp[CP_DT], cp[CP_H2], cp[CP_DT6] = dt, 0.5 * dt, dt / 6.0
+    cp[CP_DEN_EPS] = copt[C_DEN_EPS]
+    cp[CP_DTG1] = dt * copt[C_GAMMA1]
+    cp[CP_DTG2] = dt * copt[C_GAMMA2]
+    cp[CP_ALPHA] = copt[C_ALPHA]
     delta = copt[C_DELTA]
-    cp[8] = 2.0 * delta * delta
-    cp[9] = 1.0 / cp[8]
+    cp[CP_INV_2D2] = 1.0 / (2.0 * delta * delta)
     nf = copt[C_NFILT]
-    cp[10] = nf
-    cp[11] = 1.0 / (1.0 + nf * dt)
+    cp[CP_NF] = nf
+    cp[CP_INV_FD] = 1.0 / (1.0 + nf * dt)
     m_n, i_n, d_n, r_n, l_n = nom[P_M], nom[P_I], nom[P_D], nom[P_R], nom[P_L]
-    cp[12] = m_n * d_n
-    cp[13] = r_n
-    cp[14] = m_n
-    cp[15] = r_n / l_n
-    cp[16] = i_n
-    cp[17] = pl[P_TAU_MAX] if pl[P_SAT_ON] > 0.5 else np.inf
-    cp[18] = copt[C_AW_MODE]
-    cp[19] = 1.0 / r_n
-    cp[20] = 1.0 / m_n
-    cp[21] = l_n
-    cp[22] = 1.0 / i_n
-    cp[23] = pl[P_D]
-    cp[24] = pl[P_M] * pl[P_D]
-    cp[25] = 1.0 / pl[P_M]
-    cp[26] = 1.0 / pl[P_I]
-    cp[27] = 1.0 / pl[P_R]
-    cp[28] = pl[P_L]
-    cp[29] = copt[C_MAX_STATE]
-    cp[30] = copt[C_SMC_K1]
-    cp[31] = copt[C_SMC_K2]
+    cp[CP_MD_N] = m_n * d_n
+    cp[CP_R_N] = r_n
+    cp[CP_M_N] = m_n
+    cp[CP_RL_N] = r_n / l_n
+    cp[CP_I_N] = i_n
+    cp[CP_TMAX] = pl[P_TAU_MAX] if pl[P_SAT_ON] > 0.5 else np.inf
+    cp[CP_AW] = copt[C_AW_MODE]
+    cp[CP_INV_RN] = 1.0 / r_n
+    cp[CP_INV_MN] = 1.0 / m_n
+    cp[CP_L_N] = l_n
+    cp[CP_INV_IN] = 1.0 / i_n
+    cp[CP_D_P] = pl[P_D]
+    cp[CP_MD_P] = pl[P_M] * pl[P_D]
+    cp[CP_INV_MP] = 1.0 / pl[P_M]
+    cp[CP_INV_IP] = 1.0 / pl[P_I]
+    cp[CP_INV_RP] = 1.0 / pl[P_R]
+    cp[CP_L_P] = pl[P_L]
+    cp[CP_MAX_STATE] = copt[C_MAX_STATE]
+    cp[CP_SMC_K1] = copt[C_SMC_K1]
+    cp[CP_SMC_K2] = copt[C_SMC_K2]
     for j in range(14):
-        cp[32 + j] = copt[C_BETA0 + j]
+        cp[CP_BETA0 + j] = copt[C_BETA0 + j]
     return cp
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _membership(mf):
     """Table 4.1 in the layout of ``_tri``, shape (2 * 7 * NFZ,). An infinite foot becomes
     -+1e300 with slope 1e300, so that its side overflows to +inf for any finite input."""
@@ -733,7 +629,7 @@ def _membership(mf):
 # --------------------------------------------------------------------------------------------
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _finish(m, i, n_done, dt, diverged, penalty, met):
     """Metrics of lane ``i`` of buffer ``m`` after ``n_done`` samples, as ``_run`` ends.
 
@@ -743,41 +639,20 @@ def _finish(m, i, n_done, dt, diverged, penalty, met):
     last k with e_pos > the band of the peak so far", kept per step, is the same sample.
     """
     B = BLOCK
-    nd = float(n_done)
-    met[M_RMS_EX] = math.sqrt(m[W_SX2 * B + i] / nd)
-    met[M_RMS_EY] = math.sqrt(m[W_SY2 * B + i] / nd)
-    met[M_RMS_ETH] = math.sqrt(m[W_STH2 * B + i] / nd)
-    met[M_RMS_EPOS] = math.sqrt(m[W_SP2 * B + i] / nd)
-    met[M_PEAK] = m[W_PEAK * B + i]
-    met[M_PEAK_T] = m[W_PEAKT * B + i]
-    last = m[W_LAST * B + i]
-    if diverged or last == n_done - 1:
-        met[M_SETTLE] = np.nan
-    elif last < 0.0:
-        met[M_SETTLE] = 0.0
-    else:
-        met[M_SETTLE] = (int(last) + 1) * dt
-    if diverged:
-        met[M_ITAE], met[M_IAE], met[M_ISE] = penalty, penalty, penalty
-    else:
-        met[M_ITAE], met[M_IAE], met[M_ISE] = m[W_ITAE * B + i], m[W_IAE * B + i], m[W_ISE * B + i]
-    met[M_EFFORT] = m[W_EFF * B + i]
-    met[M_MAXTAU] = m[W_MAXTAU * B + i]
-    met[M_NSAT] = m[W_NSAT * B + i]
-    met[M_CHAT] = m[W_CHAT * B + i]
-    met[M_DIVERGED] = 1.0 if diverged else 0.0
-    met[M_GUARD] = m[W_GUARD * B + i]
-    met[M_FINAL] = m[W_EPOS * B + i]
-    met[M_NSAMP] = nd
+    finish_metrics(met, n_done, dt, diverged, penalty, m[W_SX2 * B + i], m[W_SY2 * B + i],
+                   m[W_STH2 * B + i], m[W_SP2 * B + i], m[W_PEAK * B + i], m[W_PEAKT * B + i],
+                   int(m[W_LAST * B + i]), m[W_ITAE * B + i], m[W_IAE * B + i], m[W_ISE * B + i],
+                   m[W_EFF * B + i], m[W_MAXTAU * B + i], m[W_NSAT * B + i], m[W_CHAT * B + i],
+                   m[W_GUARD * B + i], m[W_EPOS * B + i])
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _run_block(ctrl, gb, nvalid, fz, cp, q0, n, ref, dist, penalty, out, redo):
     """Simulate the BLOCK lanes of ``gb`` on one scenario. Lane i < nvalid writes its metrics to
     ``out[i]``, or sets ``redo[i]`` if it left the polynomials' range (the caller re-runs it
     with the reference kernel)."""
     B = BLOCK
-    dt = cp[0]
+    dt = cp[CP_DT]
     ma = np.zeros(NW * B)
     mb = np.zeros(NW * B)
     alive = np.ones(B, dtype=np.bool_)
@@ -789,8 +664,8 @@ def _run_block(ctrl, gb, nvalid, fz, cp, q0, n, ref, dist, penalty, out, redo):
         ma[W_BAND * B + i] = max(SETTLE_FRACTION * -1.0, SETTLE_FLOOR)
         ma[W_LAST * B + i] = -1.0
         for j in range(7):
-            ma[(W_B1 + j) * B + i] = cp[32 + j]
-            ma[(W_B2 + j) * B + i] = cp[39 + j]
+            ma[(W_B1 + j) * B + i] = cp[CP_BETA0 + j]
+            ma[(W_B2 + j) * B + i] = cp[CP_BETA0 + 7 + j]
         redo[i] = False
     has_dist = dist.shape[0] > 0
     n_alive = nvalid
@@ -855,21 +730,21 @@ def _run_block(ctrl, gb, nvalid, fz, cp, q0, n, ref, dist, penalty, out, redo):
             _finish(ma, i, n + 1, dt, False, penalty, out[i])
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _fill_gains(gains, lo, cnt, aw_tt, gb):
     """Lane gain buffer for individuals lo .. lo + cnt - 1 (padded with the last one)."""
     B = BLOCK
     for i in range(B):
         g = gains[lo + min(i, cnt - 1)]
-        for j in range(11):
+        for j in range(N_GAINS):
             gb[j * B + i] = g[j]
-        gb[G_L1SQ * B + i] = g[0] * g[0]
-        gb[G_INVL1 * B + i] = 1.0 / g[0]
-        gb[G_BC1 * B + i] = 1.0 / (aw_tt * g[6]) if g[6] != 0.0 else 0.0
-        gb[G_BC2 * B + i] = 1.0 / (aw_tt * g[9]) if g[9] != 0.0 else 0.0
+        gb[G_L1SQ * B + i] = g[G_LAM1] * g[G_LAM1]
+        gb[G_INVL1 * B + i] = 1.0 / g[G_LAM1]
+        gb[G_BC1 * B + i] = 1.0 / (aw_tt * g[G_KI1]) if g[G_KI1] != 0.0 else 0.0
+        gb[G_BC2 * B + i] = 1.0 / (aw_tt * g[G_KI2]) if g[G_KI2] != 0.0 else 0.0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _fast_batch(ctrl, gains, copt, mf, nom, plants, q0s, dts, ns, refs, dists, out, w0, w1):
     """Work items w0 .. w1 - 1 of the (scenario, block) grid; ``out`` (n_ind, n_scen, N_METRICS).
 
@@ -920,27 +795,3 @@ def supports(plants: np.ndarray, noises: np.ndarray, membership: np.ndarray) -> 
 def n_work_items(n_ind: int, n_scen: int) -> int:
     """Number of (scenario, block) work items of a batch: the unit that threads split."""
     return n_scen * ((n_ind + BLOCK - 1) // BLOCK)
-
-
-def run_batch(code: int, gains: np.ndarray, copt: np.ndarray, membership: np.ndarray,
-              nom: np.ndarray, packed, out: np.ndarray, n_threads: int = 1,
-              executor=None) -> int:
-    """Fill ``out`` (n_ind, n_scen, N_METRICS) with the fast kernel; return the number of runs
-    that fell back to the reference kernel.
-
-    Parameters
-    ----------
-    code : int — controller code; gains : float64[n_ind, 11] in the kernel layout
-    copt, membership, nom : the kernel arrays of ControllerOptions and the nominal RobotParams
-    packed : simulation.PackedScenarios (must satisfy :func:`supports`)
-    n_threads : int — split the (scenario, block) work items over this many threads (the
-        kernel releases the GIL); 1 runs in the calling thread
-    executor : concurrent.futures.Executor, optional — a thread pool to use (keep one open
-        across generations: starting a pool costs about a millisecond); by default a pool is
-        made for this call
-    """
-    args = (code, np.ascontiguousarray(gains, dtype=float), copt, membership, nom, packed.plants,
-            packed.q0s, packed.dts, packed.ns, packed.refs, packed.dists, out)
-    n_items = n_work_items(gains.shape[0], packed.n_scenarios)
-    return sum(int(r) for r in split_over_threads(lambda lo, hi: _fast_batch(*args, lo, hi),
-                                                  n_items, n_threads, executor))
