@@ -5,7 +5,7 @@ a loaded machine moves both alike. Times are the best of several repeats (wall c
 
 Sections
 --------
-kernel      ns per individual-step: the fast SIMD batch kernel (twmr_core.fast) against the
+kernel      ns per individual-step: the fast SIMD batch kernel (twmr_core.kernels.fast) against the
             jitted reference loop (kernels.reference._run through _batch), against _run.py_func (the
             Python loop calling jitted helpers) and against pure Python (a subprocess with
             NUMBA_DISABLE_JIT=1); the last two on a short horizon

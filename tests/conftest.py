@@ -2,11 +2,24 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 CHECK_Q0 = (1.0, 2.0, math.pi / 2)
+# SPEC §9 default GA bounds (lambda, K|Q, kp1, ki1, kd1, kp2, ki2, kd2); Kanayama has no K|Q
+LO = np.array([0.01, 0.01, 0.01, 0, 0, 0, 0, 0, 0, 0, 0], float)
+HI = np.array([10, 10, 10, 10, 10, 100, 10, 10, 100, 10, 10], float)
+LO_KAN = np.r_[LO[:3], LO[5:]]
+HI_KAN = np.r_[HI[:3], HI[5:]]
+
+
+def random_gains(controller, n, seed):
+    """n gene vectors drawn uniformly within the SPEC §9 bounds of ``controller``."""
+    rng = np.random.default_rng(seed)
+    lo, hi = (LO_KAN, HI_KAN) if controller == "kanayama" else (LO, HI)
+    return lo + (hi - lo) * rng.random((n, lo.size))
 
 
 @pytest.fixture(scope="session")

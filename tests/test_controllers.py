@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from conftest import CHECK_Q0
 
-from twmr_core import Scenario, simulate
+from twmr_core import RobotParams, Scenario, simulate
 from twmr_core.controllers import (
     computed_torque,
     fuzzy_weights,
@@ -131,3 +131,53 @@ def test_afsmc_law_subtracts_the_fuzzy_compensation(check_run):
         f2 = sum(getattr(row, f"beta2_{j + 1}") * p for j, p in enumerate(_phi(ss2, 1)))
         assert row.v_c == pytest.approx(v_eq - f1 - k[0] * ss1, rel=1e-12, abs=1e-12)
         assert row.omega_c == pytest.approx(w_eq - f2 - k[1] * ss2, rel=1e-12, abs=1e-12)
+
+
+def lyapunov_rate(res, gains, d):
+    """V = |sigma|^2 / 2 along a logged run and its rate dV/dt from the kinematics.
+
+    With sigma = (lambda1 x_e, lambda2 y_e + lambda3 theta_e), the robot-frame error rates of
+    the plant (3.34) (whose point (x, y) lies d behind the centre of mass) are
+    x_e' = omega y_e - v + v_r cos theta_e, y_e' = -omega x_e + v_r sin theta_e - d omega,
+    theta_e' = omega_r - omega. So sigma' = A + B (v, omega) - (0, lambda2 d omega) with
+    B = [[-lambda1, lambda1 y_e], [0, -den]], B u_eq = -A, and sigma* = B^T sigma (4.10)-(4.28):
+
+        dV/dt = sigma*_1 (v - v_eq) + sigma*_2 (omega - omega_eq) - lambda2 d omega sigma_2.
+
+    dV/dt < 0 is the reaching condition (the law makes sigma* . (u_c - u_eq) < 0; the velocity
+    loop and the d term decide whether it holds for the actual (v, omega)).
+    """
+    df = res.to_pandas()
+    lam1, lam2, lam3 = gains[:3]
+    out = np.array([sliding_surface(lam1, lam2, lam3, r.x_e, r.y_e, r.e_theta, r.v_ref,
+                                    r.omega_ref, 1e-6)[:4] for r in df.itertuples()])
+    ss1, ss2, v_eq, w_eq = out.T
+    np.testing.assert_array_equal(ss1, df.sigma1)  # the kernel logs the same sigma*
+    np.testing.assert_array_equal(ss2, df.sigma2)
+    sig1 = lam1 * df.x_e.to_numpy()
+    sig2 = lam2 * df.y_e.to_numpy() + lam3 * df.e_theta.to_numpy()
+    w = df.omega.to_numpy()
+    rate = ss1 * (df.v.to_numpy() - v_eq) + ss2 * (w - w_eq) - lam2 * d * w * sig2
+    return 0.5 * (sig1**2 + sig2**2), rate
+
+
+@pytest.mark.parametrize("controller,q0,traj", [("smc", (0.0, 0.0, 0.0), "line"),
+                                                ("smc", (0.0, 0.0, 0.0), "eight"),
+                                                ("afsmc", (1.0, 2.0, math.pi / 2), "eight"),
+                                                ("afsmc", (2.0, 1.0, math.pi / 2), "line")])
+def test_sigma_decreases_where_the_reaching_condition_holds(controller, q0, traj):
+    from twmr_core.params import THESIS_GAINS
+
+    gains = THESIS_GAINS[controller]
+    res = simulate(controller, gains, Scenario(traj, q0))
+    assert not res.diverged
+    V, rate = lyapunov_rate(res, gains, RobotParams().d)
+    dV = np.diff(V)
+    # theta_e wraps by 2 pi where it crosses +-pi: V jumps there
+    smooth = np.abs(np.diff(res.column("e_theta"))) < math.pi
+    reaching = (rate[:-1] < 0) & (rate[1:] < 0) & smooth  # over the whole step
+    leaving = (rate[:-1] > 0) & (rate[1:] > 0) & smooth
+    assert reaching.mean() > 0.5 and leaving.sum() > 100  # both happen along the run
+    assert np.all(dV[reaching] < 0)
+    assert np.all(dV[leaving] > 0)
+    assert V[-1] < 1e-2 * V[0]  # sigma reaches (near) zero

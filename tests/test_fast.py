@@ -17,22 +17,18 @@ import os
 
 import numpy as np
 import pytest
+from conftest import random_gains
 
 from twmr_core import THESIS_SCENARIOS, Scenario, evaluate_batch, pack_scenarios
 from twmr_core.batch import run_fast
 from twmr_core.disturbances import sinusoid, step
-from twmr_core.kernels import fast, libm
+from twmr_core.kernels import blocks, fast, libm
 from twmr_core.metrics import METRIC_NAMES
 from twmr_core.params import DEFAULT_GAINS, TABLE_4_1, ControllerOptions, RobotParams
 
 RTOL = 1e-9
 ATOL = 1e-12  # [m, rad, ...]: a physically negligible floor for metrics that converge to 0
 IDX = {name: j for j, name in enumerate(METRIC_NAMES)}
-# SPEC §9 default GA bounds
-LO = np.array([0.01, 0.01, 0.01, 0, 0, 0, 0, 0, 0, 0, 0], float)
-HI = np.array([10, 10, 10, 10, 10, 100, 10, 10, 100, 10, 10], float)
-LO_KAN = np.r_[LO[:3], LO[5:]]
-HI_KAN = np.r_[HI[:3], HI[5:]]
 
 
 def mismatch(a, b, rtol=RTOL, atol=ATOL):
@@ -49,12 +45,6 @@ def assert_agree(fast_out, plain_out, rtol=RTOL):
         raise AssertionError(f"{bad.sum()} metric values differ, first: individual {i}, "
                              f"scenario {s}, {METRIC_NAMES[m]}: fast {fast_out[i, s, m]!r} "
                              f"vs plain {plain_out[i, s, m]!r}")
-
-
-def random_gains(controller, n, seed):
-    rng = np.random.default_rng(seed)
-    lo, hi = (LO_KAN, HI_KAN) if controller == "kanayama" else (LO, HI)
-    return lo + (hi - lo) * rng.random((n, lo.size))
 
 
 def conditioned(controller, gains, scenarios, plain, **kw):
@@ -120,6 +110,24 @@ def test_saturation_and_anti_windup(anti_windup):
     # at the limit the clamp's on/off switching amplifies the per-step ulp differences of the
     # polynomial sin/cos/exp a little more than a gain nudge does: the worst well-conditioned
     # value (final e_pos of one clamp run) agrees to 1.2e-9
+    assert_agree(fast_out[good][:, None], plain[good][:, None], rtol=2e-9)
+
+
+@pytest.mark.parametrize("controller,anti_windup", [("smc", "clamp"), ("smc", "backcalc"),
+                                                    ("kanayama", "clamp"),
+                                                    ("kanayama", "backcalc")])
+def test_saturation_and_anti_windup_smc_and_kanayama(controller, anti_windup):
+    plant = RobotParams(saturation=True)
+    opts = ControllerOptions(anti_windup=anti_windup)
+    gains = np.vstack([DEFAULT_GAINS[controller], random_gains(controller, 15, 5)])
+    kw = {"nominal": plant, "options": opts}
+    plain = evaluate_batch(controller, gains, THESIS_SCENARIOS, kernel="plain", **kw)
+    fast_out = evaluate_batch(controller, gains, THESIS_SCENARIOS, kernel="fast", **kw)
+    good = conditioned(controller, gains, THESIS_SCENARIOS, plain, **kw)
+    # the torque limit and the anti-windup are really at work in the runs compared
+    assert (plain[..., IDX["saturated_samples"]][good] > 100).sum() >= 10
+    no_aw = evaluate_batch(controller, gains, THESIS_SCENARIOS, kernel="plain", nominal=plant)
+    assert (no_aw[..., IDX["itae"]] != plain[..., IDX["itae"]]).sum() >= 10
     assert_agree(fast_out[good][:, None], plain[good][:, None], rtol=2e-9)
 
 
@@ -243,8 +251,8 @@ def test_the_step_loops_are_vectorised():
     B = fast.BLOCK
     m = np.zeros(fast.NW * B)
     gb = np.ones(fast.NG * B)
-    fz = fast._membership(TABLE_4_1)
-    cp = fast._consts(ControllerOptions().to_array(), RobotParams().to_array(),
+    fz = blocks._membership(TABLE_4_1)
+    cp = blocks._consts(ControllerOptions().to_array(), RobotParams().to_array(),
                       RobotParams().to_array(), 1e-3)
     rs = (0.1, 0.2, 0.3, 1.0, 0.1, 0.9, 0.4)
     calls = [(fast._control, (m, m.copy(), gb, cp, 3, 0.003)),

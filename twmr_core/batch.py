@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .kernels import fast
+from .kernels import blocks, fast
 from .kernels.reference import _batch, _run
 from .metrics import METRIC_NAMES, N_METRICS
 from .params import (
@@ -159,7 +159,7 @@ def evaluate_batch(controller: str, gains, scenarios: Sequence[Scenario] | Packe
     nominal, options : as in :func:`simulate`
     kernel : {'auto', 'fast', 'plain'}
         'plain' runs the reference kernel ``_run`` per individual and scenario. 'fast' runs the
-        SIMD kernel of :mod:`twmr_core.fast` (about 10x faster; it agrees with 'plain' to
+        SIMD kernel of :mod:`twmr_core.kernels.fast` (about 10x faster; it agrees with 'plain' to
         rounding, and covers everything but the DC motor model and measurement noise). 'auto'
         takes 'fast' where it applies and 'plain' otherwise.
     n_threads : int
@@ -217,5 +217,5 @@ def run_fast(code: int, gains: np.ndarray, copt: np.ndarray, membership: np.ndar
     args = (code, np.ascontiguousarray(gains, dtype=float), copt, membership, nom, packed.plants,
             packed.q0s, packed.dts, packed.ns, packed.refs, packed.dists, out)
     n_items = fast.n_work_items(gains.shape[0], packed.n_scenarios)
-    return sum(int(r) for r in split_over_threads(lambda lo, hi: fast._fast_batch(*args, lo, hi),
-                                                  n_items, n_threads, executor))
+    return sum(int(r) for r in split_over_threads(
+        lambda lo, hi: blocks._fast_batch(*args, lo, hi), n_items, n_threads, executor))

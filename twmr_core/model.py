@@ -23,6 +23,7 @@ import math
 import numpy as np
 from numba import njit
 
+from .controllers import over
 from .params import (
     P_D,
     P_GEAR,
@@ -40,8 +41,32 @@ from .params import (
 
 S_X, S_Y, S_TH, S_V, S_W, S_IR, S_IL = 0, 1, 2, 3, 4, 5, 6
 N_STATE = 7
-STATE_NAMES = ("x", "y", "theta", "v", "omega", "i_r", "i_l")
-STATE_UNITS = ("m", "m", "rad", "m/s", "rad/s", "A", "A")
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def plant_rates(v, w, c, s, ta, tb, du, dw, d, md, m, inertia, recip):
+    """x', y' of (3.34) and v', omega' of (3.88), the one statement both kernels integrate.
+
+    Parameters
+    ----------
+    v [m/s], w [rad/s] : speeds; c, s : cos, sin theta (passed in)
+    ta : (tau_r + tau_l) / r [N]; tb : L (tau_r - tau_l) / r [N m]
+    du [N], dw [N m] : the disturbance (tau_dv, tau_domega)
+    d [m] : centre-of-mass offset; md : m d [kg m]
+    m [kg], inertia [kg m^2] : or their reciprocals where ``recip`` (a literal)
+
+    Returns
+    -------
+    x' [m/s], y' [m/s], v' [m/s^2], omega' [rad/s^2]
+    """
+    return (v * c - d * w * s, v * s + d * w * c,
+            over((ta - du) + md * w * w, m, recip), over((tb - dw) - md * w * v, inertia, recip))
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def rk4_combine(x, dt6, k1, k2, k3, k4):
+    """The classic RK4 update x + dt/6 (k1 + 2 k2 + 2 k3 + k4), with dt6 = dt / 6."""
+    return x + dt6 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -49,9 +74,6 @@ def _rhs(t, s, u, p, out):
     """Plant right-hand side ds/dt = f(t, s, u; p), written into ``out`` (shape (7,))."""
     m, inertia, d, r, half = p[P_M], p[P_I], p[P_D], p[P_R], p[P_L]
     th, v, w = s[S_TH], s[S_V], s[S_W]
-    c, sn = math.cos(th), math.sin(th)
-    out[S_X] = v * c - d * w * sn
-    out[S_Y] = v * sn + d * w * c
     out[S_TH] = w
     if p[P_MOTOR_ON] > 0.5:
         gear, km = p[P_GEAR], p[P_KM]
@@ -67,8 +89,9 @@ def _rhs(t, s, u, p, out):
         tau_l = u[1]
         out[S_IR] = 0.0
         out[S_IL] = 0.0
-    out[S_V] = ((tau_r + tau_l) / r - u[2] + m * d * w * w) / m
-    out[S_W] = (half * (tau_r - tau_l) / r - u[3] - m * d * w * v) / inertia
+    out[S_X], out[S_Y], out[S_V], out[S_W] = plant_rates(
+        v, w, math.cos(th), math.sin(th), (tau_r + tau_l) / r, half * (tau_r - tau_l) / r, u[2],
+        u[3], d, m * d, m, inertia, False)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -97,8 +120,9 @@ def _rk4_step(t, s, u, dt, p, dist, j, k1, k2, k3, k4, tmp):
     if has_dist:
         u[2], u[3] = dist[j + 2, 0], dist[j + 2, 1]
     _rhs(t + dt, tmp, u, p, k4)
+    dt6 = dt / 6.0
     for i in range(N_STATE):
-        s[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        s[i] = rk4_combine(s[i], dt6, k1[i], k2[i], k3[i], k4[i])
 
 
 @njit(cache=True, nogil=True, error_model="numpy")

@@ -148,7 +148,7 @@ class RobotParams:
         return asdict(self)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ControllerOptions:
     """Options of the control laws that are not GA genes (SPEC §5, §6, §7).
 
@@ -167,6 +167,8 @@ class ControllerOptions:
     max_state : float — a run whose |x|, |y|, |v|, |omega|, |v_c| or |omega_c| exceeds this (in
         SI units) is diverged
     membership : ndarray, shape (2, 7, 3) — Table 4.1 triangles (a, b, c) for sigma*_1, sigma*_2
+
+    The arrays are read-only copies, and they take part in ``==`` and ``hash`` like the scalars.
     """
 
     alpha: float = 0.2
@@ -181,8 +183,8 @@ class ControllerOptions:
     max_state: float = 1e6
     smc_k1: float = 0.0
     smc_k2: float = 0.0
-    beta0: np.ndarray = field(default_factory=lambda: np.zeros((2, 7)), compare=False)
-    membership: np.ndarray = field(default_factory=lambda: TABLE_4_1.copy(), compare=False)
+    beta0: np.ndarray = field(default_factory=lambda: np.zeros((2, 7)))
+    membership: np.ndarray = field(default_factory=lambda: TABLE_4_1.copy())
 
     def __post_init__(self):
         _check_finite(self, ("alpha", "gamma1", "gamma2", "delta", "n_filter", "den_eps",
@@ -192,7 +194,7 @@ class ControllerOptions:
         if self.anti_windup not in ANTI_WINDUP:
             raise ValueError(f"ControllerOptions.anti_windup must be one of {sorted(ANTI_WINDUP)},"
                              f" got {self.anti_windup!r}")
-        mf = np.asarray(self.membership, dtype=float)
+        mf = np.array(self.membership, dtype=float)
         if mf.shape != (2, 7, 3):
             raise ValueError(f"ControllerOptions.membership must have shape (2, 7, 3), "
                              f"got {mf.shape}")
@@ -209,12 +211,27 @@ class ControllerOptions:
                 if not a < b < c:
                     raise ValueError(f"{where} = {mf[i, j].tolist()}: a triangle needs "
                                      "a < b < c")
+        mf.setflags(write=False)
         object.__setattr__(self, "membership", mf)
-        b0 = np.asarray(self.beta0, dtype=float)
+        b0 = np.array(self.beta0, dtype=float)
         if b0.shape != (2, 7) or not np.all(np.isfinite(b0)):
             raise ValueError(f"ControllerOptions.beta0 must be 2 x 7 finite numbers, got shape "
                              f"{b0.shape}")
+        b0.setflags(write=False)
         object.__setattr__(self, "beta0", b0)
+
+    def _key(self) -> tuple:
+        """Every field, the arrays as tuples of their values (what ``==`` and ``hash`` see)."""
+        return tuple(tuple(v.ravel().tolist()) if isinstance(v, np.ndarray) else v
+                     for v in (getattr(self, f.name) for f in fields(self)))
+
+    def __eq__(self, other):
+        if type(other) is not type(self):
+            return NotImplemented
+        return self._key() == other._key()
+
+    def __hash__(self):
+        return hash(self._key())
 
     def to_array(self) -> np.ndarray:
         a = np.zeros(N_COPT)

@@ -1,7 +1,8 @@
 """The two jitted implementations of the SPEC §7 closed loop.
 
 - :mod:`.reference`: ``_run``, one individual on one scenario, optional logging; the definition.
-- :mod:`.fast`: the SIMD batch kernel over blocks of individuals, agreeing with it to rounding.
+- :mod:`.fast`: the SIMD step loops over blocks of individuals, agreeing with it to rounding;
+  :mod:`.blocks` drives them over a block, a scenario and a batch.
 - :mod:`.libm`: the branch-free sine, cosine and exponential of the fast kernel.
 
 The SPEC §7 algebra both kernels share is in :mod:`twmr_core.controllers` (the control laws)

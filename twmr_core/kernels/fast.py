@@ -34,8 +34,9 @@ computed torque, limits and metrics; RK4. A lane whose RK4 stage rotation |h k_o
 stage headings themselves. A lane whose heading leaves the range of the reduction (|theta| >
 ``TH_LIM`` = 1.6e6 rad) is dropped from the block and its whole run is redone with the reference
 kernel ``reference._run``. A diverged lane is finished at once, as the reference stops, and
-then idles on a benign state. The settling time is tracked online (see ``_finish``), so memory
-is O(individuals x scenarios): no time series is stored.
+then idles on a benign state. The settling time is tracked online (see ``blocks._finish``), so
+memory is O(individuals x scenarios): no time series is stored. :mod:`.blocks` drives these
+loops over a block and a batch.
 
 Results agree with the reference to rounding (1e-11 relative or better) where the run is
 well-conditioned. Where the closed loop is chaotic, a one-ulp change of anything, in either
@@ -63,29 +64,14 @@ from ..controllers import (
     torque_from_accel,
 )
 from ..metrics import (
-    N_METRICS,
     SETTLE_FLOOR,
     SETTLE_FRACTION,
-    finish_metrics,
     in_bounds,
     sample_costs,
 )
+from ..model import plant_rates, rk4_combine
 from ..params import (
-    AFSMC,
     AW_NONE,
-    C_ALPHA,
-    C_AW_MODE,
-    C_AW_TT,
-    C_BETA0,
-    C_DELTA,
-    C_DEN_EPS,
-    C_GAMMA1,
-    C_GAMMA2,
-    C_MAX_STATE,
-    C_NFILT,
-    C_PENALTY,
-    C_SMC_K1,
-    C_SMC_K2,
     G_K1,
     G_K2,
     G_KD1,
@@ -101,20 +87,9 @@ from ..params import (
     G_LAM2,
     G_LAM3,
     N_GAINS,
-    P_D,
-    P_I,
-    P_L,
-    P_M,
     P_MOTOR_ON,
-    P_R,
-    P_SAT_ON,
-    P_TAU_MAX,
-    SMC,
 )
-from ..references import R_COS, R_SIN, R_TH, R_V, R_W, R_X, R_Y
-from ..results import N_LOG
 from .libm import D_LIM, FASTMATH, TH_LIM, _exp, _kcos, _ksin, _sincos
-from .reference import _run
 
 TWO_PI = 2.0 * math.pi
 _FM = FASTMATH  # FMA contraction only: no reassociation, IEEE NaN and inf kept
@@ -414,7 +389,7 @@ def _control(mi, mo, gb, cp, k, t):
         mo[W_EVP * B + i] = ev
         mo[W_EWP * B + i] = ew
         mo[W_NSAT * B + i] = mi[W_NSAT * B + i] + (1.0 if limited else 0.0)
-        # 5. metrics of sample k; the settling time is tracked online (see _finish)
+        # 5. metrics of sample k; the settling time is tracked online (see blocks._finish)
         e_x = mo[W_EX * B + i]
         e_y = mo[W_EY * B + i]
         e_th = mo[W_ETH * B + i]
@@ -451,6 +426,18 @@ def _control(mi, mo, gb, cp, k, t):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
+def _stage_heading(rotate, c, s, th, d):
+    """(cos, sin) of the RK4 stage heading theta + d, with (c, s) = (cos, sin) theta: with
+    ``rotate`` (a literal), (c, s) rotated by the small angle d through the kernel polynomials
+    (valid for |d| <= D_LIM); without, ``_sincos(theta + d)`` (valid to TH_LIM)."""
+    if rotate:
+        cd = _kcos(d)
+        sd = _ksin(d)
+        return c * cd - s * sd, s * cd + c * sd
+    return _sincos(th + d)
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
 def _rk4_math(rotate, x, y, th, v, w, c, s, ta, tb, du0, dw0, du1, dw1, du2, dw2,
               dt, h2, dt6, d_p, md_p, inv_m, inv_i):
     """One classic RK4 step of the plant (model._rhs without the motor), torques held.
@@ -462,59 +449,33 @@ def _rk4_math(rotate, x, y, th, v, w, c, s, ta, tb, du0, dw0, du1, dw1, du2, dw2
 
     Returns x, y, theta, v, omega after the step, and whether the step left that range.
     """
-    k1x = v * c - d_p * w * s
-    k1y = v * s + d_p * w * c
-    k1v = ((ta - du0) + md_p * w * w) * inv_m
-    k1w = ((tb - dw0) - md_p * w * v) * inv_i
+    k1x, k1y, k1v, k1w = plant_rates(v, w, c, s, ta, tb, du0, dw0, d_p, md_p, inv_m, inv_i,
+                                     True)
     v2 = v + h2 * k1v
     w2 = w + h2 * k1w
     d2 = h2 * w
-    if rotate:
-        cd = _kcos(d2)
-        sd = _ksin(d2)
-        c2 = c * cd - s * sd
-        s2 = s * cd + c * sd
-    else:
-        c2, s2 = _sincos(th + d2)
-    k2x = v2 * c2 - d_p * w2 * s2
-    k2y = v2 * s2 + d_p * w2 * c2
-    k2v = ((ta - du1) + md_p * w2 * w2) * inv_m
-    k2w = ((tb - dw1) - md_p * w2 * v2) * inv_i
+    c2, s2 = _stage_heading(rotate, c, s, th, d2)
+    k2x, k2y, k2v, k2w = plant_rates(v2, w2, c2, s2, ta, tb, du1, dw1, d_p, md_p, inv_m, inv_i,
+                                     True)
     v3 = v + h2 * k2v
     w3 = w + h2 * k2w
     d3 = h2 * w2
-    if rotate:
-        cd = _kcos(d3)
-        sd = _ksin(d3)
-        c3 = c * cd - s * sd
-        s3 = s * cd + c * sd
-    else:
-        c3, s3 = _sincos(th + d3)
-    k3x = v3 * c3 - d_p * w3 * s3
-    k3y = v3 * s3 + d_p * w3 * c3
-    k3v = ((ta - du1) + md_p * w3 * w3) * inv_m
-    k3w = ((tb - dw1) - md_p * w3 * v3) * inv_i
+    c3, s3 = _stage_heading(rotate, c, s, th, d3)
+    k3x, k3y, k3v, k3w = plant_rates(v3, w3, c3, s3, ta, tb, du1, dw1, d_p, md_p, inv_m, inv_i,
+                                     True)
     v4 = v + dt * k3v
     w4 = w + dt * k3w
     d4 = dt * w3
+    c4, s4 = _stage_heading(rotate, c, s, th, d4)
     if rotate:
-        cd = _kcos(d4)
-        sd = _ksin(d4)
-        c4 = c * cd - s * sd
-        s4 = s * cd + c * sd
         out = (abs(d2) > D_LIM) | (abs(d3) > D_LIM) | (abs(d4) > D_LIM)
     else:
-        c4, s4 = _sincos(th + d4)
         out = (abs(th + d2) > TH_LIM) | (abs(th + d3) > TH_LIM) | (abs(th + d4) > TH_LIM)
-    k4x = v4 * c4 - d_p * w4 * s4
-    k4y = v4 * s4 + d_p * w4 * c4
-    k4v = ((ta - du2) + md_p * w4 * w4) * inv_m
-    k4w = ((tb - dw2) - md_p * w4 * v4) * inv_i
-    return (x + dt6 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x),
-            y + dt6 * (k1y + 2.0 * k2y + 2.0 * k3y + k4y),
-            th + dt6 * (w + 2.0 * w2 + 2.0 * w3 + w4),
-            v + dt6 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v),
-            w + dt6 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w), out)
+    k4x, k4y, k4v, k4w = plant_rates(v4, w4, c4, s4, ta, tb, du2, dw2, d_p, md_p, inv_m, inv_i,
+                                     True)
+    return (rk4_combine(x, dt6, k1x, k2x, k3x, k4x), rk4_combine(y, dt6, k1y, k2y, k3y, k4y),
+            rk4_combine(th, dt6, w, w2, w3, w4), rk4_combine(v, dt6, k1v, k2v, k3v, k4v),
+            rk4_combine(w, dt6, k1w, k2w, k3w, k4w), out)
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
@@ -566,218 +527,6 @@ def _rk4_lane(mi, mo, cp, ds, i):
     ok = in_bounds(xn, yn, thn, vn, wn, mo[W_VC * B + i], mo[W_WC * B + i], cp[CP_MAX_STATE])
     mo[W_FIXP * B + i] = 1.0 if big else 0.0
     mo[W_DEAD * B + i] = 0.0 if ok else 1.0
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _consts(copt, nom, pl, dt):
-    """The per-run scalars the loops read from ``cp``, shape (N_CP,), at the CP_* slots."""
-    cp = np.zeros(N_CP)
-    cp[CP_DT], cp[CP_H2], cp[CP_DT6] = dt, 0.5 * dt, dt / 6.0
-    cp[CP_DEN_EPS] = copt[C_DEN_EPS]
-    cp[CP_DTG1] = dt * copt[C_GAMMA1]
-    cp[CP_DTG2] = dt * copt[C_GAMMA2]
-    cp[CP_ALPHA] = copt[C_ALPHA]
-    delta = copt[C_DELTA]
-    cp[CP_INV_2D2] = 1.0 / (2.0 * delta * delta)
-    nf = copt[C_NFILT]
-    cp[CP_NF] = nf
-    cp[CP_INV_FD] = 1.0 / (1.0 + nf * dt)
-    m_n, i_n, d_n, r_n, l_n = nom[P_M], nom[P_I], nom[P_D], nom[P_R], nom[P_L]
-    cp[CP_MD_N] = m_n * d_n
-    cp[CP_R_N] = r_n
-    cp[CP_M_N] = m_n
-    cp[CP_RL_N] = r_n / l_n
-    cp[CP_I_N] = i_n
-    cp[CP_TMAX] = pl[P_TAU_MAX] if pl[P_SAT_ON] > 0.5 else np.inf
-    cp[CP_AW] = copt[C_AW_MODE]
-    cp[CP_INV_RN] = 1.0 / r_n
-    cp[CP_INV_MN] = 1.0 / m_n
-    cp[CP_L_N] = l_n
-    cp[CP_INV_IN] = 1.0 / i_n
-    cp[CP_D_P] = pl[P_D]
-    cp[CP_MD_P] = pl[P_M] * pl[P_D]
-    cp[CP_INV_MP] = 1.0 / pl[P_M]
-    cp[CP_INV_IP] = 1.0 / pl[P_I]
-    cp[CP_INV_RP] = 1.0 / pl[P_R]
-    cp[CP_L_P] = pl[P_L]
-    cp[CP_MAX_STATE] = copt[C_MAX_STATE]
-    cp[CP_SMC_K1] = copt[C_SMC_K1]
-    cp[CP_SMC_K2] = copt[C_SMC_K2]
-    for j in range(14):
-        cp[CP_BETA0 + j] = copt[C_BETA0 + j]
-    return cp
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _membership(mf):
-    """Table 4.1 in the layout of ``_tri``, shape (2 * 7 * NFZ,). An infinite foot becomes
-    -+1e300 with slope 1e300, so that its side overflows to +inf for any finite input."""
-    fz = np.zeros(2 * 7 * NFZ)
-    for o in range(2):
-        for j in range(7):
-            a, b, c = mf[o, j, 0], mf[o, j, 1], mf[o, j, 2]
-            q = (o * 7 + j) * NFZ
-            fz[q] = -_HUGE if a == -np.inf else a
-            fz[q + 1] = _HUGE if c == np.inf else c
-            fz[q + 2] = _HUGE if a == -np.inf else 1.0 / (b - a)
-            fz[q + 3] = _HUGE if c == np.inf else 1.0 / (c - b)
-    return fz
-
-
-# --------------------------------------------------------------------------------------------
-# Block driver
-# --------------------------------------------------------------------------------------------
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _finish(m, i, n_done, dt, diverged, penalty, met):
-    """Metrics of lane ``i`` of buffer ``m`` after ``n_done`` samples, as ``_run`` ends.
-
-    Settling time: the reference scans e_pos backwards for the last sample above the final band
-    max(2 % peak, 1 mm). That sample is the final peak or later (the peak is above its own band
-    whenever it exceeds 1 mm), and after the final peak the band no longer changes; so "the
-    last k with e_pos > the band of the peak so far", kept per step, is the same sample.
-    """
-    B = BLOCK
-    finish_metrics(met, n_done, dt, diverged, penalty, m[W_SX2 * B + i], m[W_SY2 * B + i],
-                   m[W_STH2 * B + i], m[W_SP2 * B + i], m[W_PEAK * B + i], m[W_PEAKT * B + i],
-                   int(m[W_LAST * B + i]), m[W_ITAE * B + i], m[W_IAE * B + i], m[W_ISE * B + i],
-                   m[W_EFF * B + i], m[W_MAXTAU * B + i], m[W_NSAT * B + i], m[W_CHAT * B + i],
-                   m[W_GUARD * B + i], m[W_EPOS * B + i])
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _run_block(ctrl, gb, nvalid, fz, cp, q0, n, ref, dist, penalty, out, redo):
-    """Simulate the BLOCK lanes of ``gb`` on one scenario. Lane i < nvalid writes its metrics to
-    ``out[i]``, or sets ``redo[i]`` if it left the polynomials' range (the caller re-runs it
-    with the reference kernel)."""
-    B = BLOCK
-    dt = cp[CP_DT]
-    ma = np.zeros(NW * B)
-    mb = np.zeros(NW * B)
-    alive = np.ones(B, dtype=np.bool_)
-    for i in range(B):
-        ma[W_X * B + i] = q0[0]
-        ma[W_Y * B + i] = q0[1]
-        ma[W_TH * B + i] = q0[2]
-        ma[W_PEAK * B + i] = -1.0
-        ma[W_BAND * B + i] = max(SETTLE_FRACTION * -1.0, SETTLE_FLOOR)
-        ma[W_LAST * B + i] = -1.0
-        for j in range(7):
-            ma[(W_B1 + j) * B + i] = cp[CP_BETA0 + j]
-            ma[(W_B2 + j) * B + i] = cp[CP_BETA0 + 7 + j]
-        redo[i] = False
-    has_dist = dist.shape[0] > 0
-    n_alive = nvalid
-    for k in range(n + 1):
-        t = k * dt
-        rs = (ref[k, R_X], ref[k, R_Y], ref[k, R_TH], ref[k, R_V], ref[k, R_W],
-              ref[k, R_COS], ref[k, R_SIN])
-        final = k == n
-        if has_dist and not final:
-            ds = (dist[2 * k, 0], dist[2 * k, 1], dist[2 * k + 1, 0], dist[2 * k + 1, 1],
-                  dist[2 * k + 2, 0], dist[2 * k + 2, 1])
-        else:
-            ds = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        if ctrl == AFSMC:
-            nbig = _law_afsmc(ma, mb, gb, fz, cp, rs)
-        elif ctrl == SMC:
-            nbig = _law_smc(ma, mb, gb, fz, cp, rs)
-        else:
-            nbig = _law_kanayama(ma, mb, gb, fz, cp, rs)
-        _control(ma, mb, gb, cp, k, t)
-        nrot, ndead = _rk4(ma, mb, cp, ds)
-        nfix = 0
-        if nrot > 0 and not final:
-            ndead = 0
-            for i in range(B):
-                if mb[W_FIXP * B + i] > 0.0:
-                    _rk4_lane(ma, mb, cp, ds, i)
-                nfix += 1 if mb[W_FIXP * B + i] > 0.0 else 0
-                ndead += 1 if mb[W_DEAD * B + i] > 0.0 else 0
-        if final:
-            # sample n is logged, not integrated: keep the integrals of the samples before it
-            for i in range(B):
-                mb[W_ITAE * B + i] = ma[W_ITAE * B + i]
-                mb[W_IAE * B + i] = ma[W_IAE * B + i]
-                mb[W_ISE * B + i] = ma[W_ISE * B + i]
-                mb[W_EFF * B + i] = ma[W_EFF * B + i]
-                mb[W_FIXP * B + i] = 0.0
-                mb[W_DEAD * B + i] = 0.0
-            ndead = 0
-            nfix = 0
-        nfix += nbig
-        if nfix > 0 or ndead > 0:
-            for i in range(B):
-                bad = mb[W_FIXK * B + i] + mb[W_FIXP * B + i] > 0.0
-                dead = mb[W_DEAD * B + i] > 0.0
-                if alive[i] and (bad or dead):
-                    alive[i] = False
-                    if i < nvalid:
-                        n_alive -= 1
-                        if bad:
-                            redo[i] = True
-                        else:
-                            _finish(mb, i, k + 1, dt, True, penalty, out[i])
-                if bad or dead:  # an idle lane goes on computing, on a benign state
-                    for r in range(W_X, W_DW + 1):
-                        mb[r * B + i] = 0.0
-        ma, mb = mb, ma
-        if n_alive == 0:
-            break
-    for i in range(nvalid):
-        if alive[i]:
-            _finish(ma, i, n + 1, dt, False, penalty, out[i])
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _fill_gains(gains, lo, cnt, aw_tt, gb):
-    """Lane gain buffer for individuals lo .. lo + cnt - 1 (padded with the last one)."""
-    B = BLOCK
-    for i in range(B):
-        g = gains[lo + min(i, cnt - 1)]
-        for j in range(N_GAINS):
-            gb[j * B + i] = g[j]
-        gb[G_L1SQ * B + i] = g[G_LAM1] * g[G_LAM1]
-        gb[G_INVL1 * B + i] = 1.0 / g[G_LAM1]
-        gb[G_BC1 * B + i] = 1.0 / (aw_tt * g[G_KI1]) if g[G_KI1] != 0.0 else 0.0
-        gb[G_BC2 * B + i] = 1.0 / (aw_tt * g[G_KI2]) if g[G_KI2] != 0.0 else 0.0
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _fast_batch(ctrl, gains, copt, mf, nom, plants, q0s, dts, ns, refs, dists, out, w0, w1):
-    """Work items w0 .. w1 - 1 of the (scenario, block) grid; ``out`` (n_ind, n_scen, N_METRICS).
-
-    Work item w is scenario ``w // n_blocks``, block ``w % n_blocks``. Callers may split the
-    range across threads (the kernel releases the GIL); items write disjoint parts of ``out``.
-    Returns the number of runs that were redone with the reference kernel.
-    """
-    n_ind = gains.shape[0]
-    n_blocks = (n_ind + BLOCK - 1) // BLOCK
-    fz = _membership(mf)
-    gb = np.empty(NG * BLOCK)
-    res = np.empty((BLOCK, N_METRICS))
-    redo = np.zeros(BLOCK, dtype=np.bool_)
-    penalty = copt[C_PENALTY]
-    nolog = np.empty((0, N_LOG))
-    nonoise = np.empty((0, 5))
-    n_redo = 0
-    for w in range(w0, w1):
-        s = w // n_blocks
-        lo = (w % n_blocks) * BLOCK
-        cnt = min(BLOCK, n_ind - lo)
-        _fill_gains(gains, lo, cnt, copt[C_AW_TT], gb)
-        cp = _consts(copt, nom, plants[s], dts[s])
-        _run_block(ctrl, gb, cnt, fz, cp, q0s[s], ns[s], refs[s], dists[s], penalty, res, redo)
-        for i in range(cnt):
-            if redo[i]:
-                n_redo += 1
-                _run(ctrl, gains[lo + i], copt, mf, nom, plants[s], q0s[s], dts[s], ns[s],
-                     refs[s], dists[s], nonoise, nolog, np.empty(ns[s] + 1), out[lo + i, s])
-            else:
-                for m in range(N_METRICS):
-                    out[lo + i, s, m] = res[i, m]
-    return n_redo
 
 
 def supports(plants: np.ndarray, noises: np.ndarray, membership: np.ndarray) -> bool:
