@@ -28,12 +28,6 @@ from .params import AW_CLAMP
 TWO_PI = 2.0 * math.pi
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def over(a, b, recip):
-    """a / b, or a * b where ``recip`` (a literal) says that b is already the reciprocal."""
-    return a * b if recip else a / b
-
-
 @njit(cache=True, nogil=True, error_model="numpy")
 def wrap_angle(a):
     """Wrap an angle [rad] into (-pi, pi]."""
@@ -174,7 +168,7 @@ def kanayama(kx, ky, kth, x_e, y_e, cos_e, sin_e, v_r, w_r):
 def npid_exponent(e, two_d2, recip):
     """-e^2 / (2 delta^2), the exponent of the NPID integral gain (4.54); ``two_d2`` is
     2 delta^2 (its reciprocal with ``recip``)."""
-    return over(-e * e, two_d2, recip)
+    return -e * e * two_d2 if recip else -e * e / two_d2
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -188,7 +182,8 @@ def npid_update(e, e_prev, integ, deriv, gain, dt, nf, fd, recip):
     """One NPID step on the velocity error e: the integral with the nonlinear gain ``gain`` =
     g(e) passed in, and the filtered derivative N s / (s + N) by backward Euler, divided by
     fd = 1 + N dt (its reciprocal with ``recip``). Returns the new integral and derivative."""
-    return integ + dt * gain * e, over(deriv + nf * (e - e_prev), fd, recip)
+    num = deriv + nf * (e - e_prev)
+    return integ + dt * gain * e, num * fd if recip else num / fd
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -221,9 +216,11 @@ def computed_torque(u_v, u_w, v, w, m, inertia, d, r, half):
 def accel_from_torque(tau_r, tau_l, v, w, m, inertia, md, r, half, recip):
     """The accelerations (u_v [m/s^2], u_w [rad/s^2]) that torques (tau_r, tau_l) give on the
     nominal model; md = m d. With ``recip``, m, inertia and r are their reciprocals."""
-    u_v = over(over(tau_r + tau_l, r, recip) + md * w * w, m, recip)
-    u_w = over(over(half * (tau_r - tau_l), r, recip) - md * w * v, inertia, recip)
-    return u_v, u_w
+    if recip:
+        return (((tau_r + tau_l) * r + md * w * w) * m,
+                (half * (tau_r - tau_l) * r - md * w * v) * inertia)
+    return (((tau_r + tau_l) / r + md * w * w) / m,
+            (half * (tau_r - tau_l) / r - md * w * v) / inertia)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -244,4 +241,5 @@ def anti_windup(mode, limited, integ, integ_old, u, u_eff, e, ki, dt, bc, recip)
     """
     if mode == AW_CLAMP:
         return integ_old if limited and (u - u_eff) * e > 0.0 else integ
-    return integ + over(dt * (u_eff - u), bc, recip) if limited and ki != 0.0 else integ
+    corr = dt * (u_eff - u) * bc if recip else dt * (u_eff - u) / bc
+    return integ + corr if limited and ki != 0.0 else integ

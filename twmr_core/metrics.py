@@ -55,7 +55,7 @@ def in_bounds(x, y, th, v, w, v_c, w_c, max_state):
             & (abs(w_c) <= max_state))
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def finish_metrics(met, n_done, dt, diverged, penalty, sx2, sy2, sth2, sp2, peak, peak_t,
                    last_out, itae, iae, ise, effort, max_tau, n_sat, chat, guards, e_pos):
     """Write the SPEC §8 metrics of a run into ``met`` (shape (N_METRICS,)) from its sums.

@@ -23,7 +23,6 @@ import math
 import numpy as np
 from numba import njit
 
-from .controllers import over
 from .params import (
     P_D,
     P_GEAR,
@@ -59,8 +58,11 @@ def plant_rates(v, w, c, s, ta, tb, du, dw, d, md, m, inertia, recip):
     -------
     x' [m/s], y' [m/s], v' [m/s^2], omega' [rad/s^2]
     """
-    return (v * c - d * w * s, v * s + d * w * c,
-            over((ta - du) + md * w * w, m, recip), over((tb - dw) - md * w * v, inertia, recip))
+    acc_v = (ta - du) + md * w * w
+    acc_w = (tb - dw) - md * w * v
+    if recip:
+        return v * c - d * w * s, v * s + d * w * c, acc_v * m, acc_w * inertia
+    return v * c - d * w * s, v * s + d * w * c, acc_v / m, acc_w / inertia
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")

@@ -295,7 +295,7 @@ def _fill_gains(gains, lo, cnt, aw_tt, gb):
         gb[G_BC2 * B + i] = 1.0 / (aw_tt * g[G_KI2]) if g[G_KI2] != 0.0 else 0.0
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _representable(ctrl, g, aw_tt):
     """False where a reciprocal of the lane gain buffer (1/lambda1, 1/(aw_tt ki)) overflows:
     lambda1 or aw_tt ki of 0 or below about 1e-308. There the fast kernel's products with the

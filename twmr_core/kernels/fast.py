@@ -69,7 +69,7 @@ from ..metrics import (
     in_bounds,
     sample_costs,
 )
-from ..model import plant_rates, rk4_combine
+from ..model import plant_rates
 from ..params import (
     AW_NONE,
     G_K1,
@@ -473,9 +473,12 @@ def _rk4_math(rotate, x, y, th, v, w, c, s, ta, tb, du0, dw0, du1, dw1, du2, dw2
         out = (abs(th + d2) > TH_LIM) | (abs(th + d3) > TH_LIM) | (abs(th + d4) > TH_LIM)
     k4x, k4y, k4v, k4w = plant_rates(v4, w4, c4, s4, ta, tb, du2, dw2, d_p, md_p, inv_m, inv_i,
                                      True)
-    return (rk4_combine(x, dt6, k1x, k2x, k3x, k4x), rk4_combine(y, dt6, k1y, k2y, k3y, k4y),
-            rk4_combine(th, dt6, w, w2, w3, w4), rk4_combine(v, dt6, k1v, k2v, k3v, k4v),
-            rk4_combine(w, dt6, k1w, k2w, k3w, k4w), out)
+    # the update of model.rk4_combine, written out (five inlined calls cost compile time)
+    return (x + dt6 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x),
+            y + dt6 * (k1y + 2.0 * k2y + 2.0 * k3y + k4y),
+            th + dt6 * (w + 2.0 * w2 + 2.0 * w3 + w4),
+            v + dt6 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v),
+            w + dt6 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w), out)
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
