@@ -31,9 +31,13 @@ try:  # Python >= 3.11
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
+from twmr_core.disturbances import (
+    DISTURBANCE_KINDS,
+    DisturbanceSpec,
+)
 from twmr_core.params import CONTROLLERS, GENE_NAMES, ControllerOptions, RobotParams
 from twmr_core.references import TRAJECTORIES
-from twmr_core.simulation import THESIS_SCENARIOS, Scenario
+from twmr_core.scenario import THESIS_SCENARIOS, Scenario
 
 from .study.algorithms import ALGORITHMS
 
@@ -70,7 +74,6 @@ ROBUST_MODES = ("none", "mean", "worst")
 CROSSOVERS = ("sbx", "blend")
 MUTATIONS = ("polynomial", "gaussian")
 SELECTIONS = ("tournament",)
-DISTURBANCE_KINDS = ("none", "step", "sinusoid", "random")
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 
 
@@ -180,38 +183,6 @@ class FitnessSettings:
     def as_dict(self) -> dict:
         d = asdict(self)
         d["weights"] = list(self.weights)
-        return d
-
-
-@dataclass(frozen=True)
-class DisturbanceSpec:
-    """``[disturbance]``: torque disturbance of every scenario (twmr_core.disturbances).
-
-    kind : 'none', 'step', 'sinusoid' or 'random' (band-limited noise)
-    amplitude : (tau_dv [N], tau_domega [N m]) of a step or sinusoid
-    t0 : step time [s]; freq : sinusoid frequency [Hz]; phase : [rad]
-    std : (tau_dv [N], tau_domega [N m]) standard deviation of a random disturbance
-    cutoff : corner frequency of the random disturbance [Hz]
-    """
-
-    kind: str = "none"
-    amplitude: tuple = (0.0, 0.0)
-    t0: float = 1.0
-    freq: float = 1.0
-    phase: float = 0.0
-    std: tuple = (0.0, 0.0)
-    cutoff: float = 2.0
-
-    def as_dict(self) -> dict:
-        d = asdict(self)
-        d["amplitude"], d["std"] = list(self.amplitude), list(self.std)
-        return d
-
-    def scaled(self, factor: float) -> dict:
-        """The ``make_disturbance`` spec with amplitude and std multiplied by ``factor``."""
-        d = self.as_dict()
-        d["amplitude"] = [factor * a for a in self.amplitude]
-        d["std"] = [factor * s for s in self.std]
         return d
 
 

@@ -27,8 +27,13 @@ from functools import partial
 
 import numpy as np
 
-from twmr_core import ControllerOptions, RobotParams, evaluate_batch
-from twmr_core.simulation import PackedScenarios, split_over_threads
+from twmr_core import (
+    ControllerOptions,
+    PackedScenarios,
+    RobotParams,
+    evaluate_batch,
+    split_over_threads,
+)
 
 from .backends import check_execution
 

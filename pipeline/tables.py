@@ -19,8 +19,8 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 
+from twmr_core import COLUMN_UNITS, LOG_COLUMNS, PUBLIC_COLUMNS
 from twmr_core.metrics import METRIC_NAMES, METRIC_UNITS
-from twmr_core.simulation import COLUMN_UNITS, LOG_COLUMNS, PUBLIC_COLUMNS
 
 
 def run_id(controller: str, seed: int) -> str:

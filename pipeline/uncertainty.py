@@ -38,7 +38,7 @@ import numpy as np
 
 from twmr_core.disturbances import make_disturbance, measurement_noise
 from twmr_core.params import RobotParams
-from twmr_core.simulation import Scenario
+from twmr_core.scenario import Scenario
 
 if TYPE_CHECKING:  # only for the annotations: the draws need no more than the fields
     from .config import Experiment

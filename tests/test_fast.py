@@ -1,4 +1,4 @@
-"""The fast SIMD batch kernel (twmr_core.fast) against the reference step loop (simulation._run).
+"""The fast SIMD batch kernel (kernels.fast) against the reference step loop (reference._run).
 
 Only agreement is tested here, never speed (that is `twmr bench`).
 
@@ -17,21 +17,18 @@ import os
 
 import numpy as np
 import pytest
+from conftest import random_gains
 
-from twmr_core import fast
+from twmr_core import THESIS_SCENARIOS, Scenario, evaluate_batch, pack_scenarios
+from twmr_core.batch import run_fast
 from twmr_core.disturbances import sinusoid, step
+from twmr_core.kernels import blocks, fast, libm
 from twmr_core.metrics import METRIC_NAMES
 from twmr_core.params import DEFAULT_GAINS, TABLE_4_1, ControllerOptions, RobotParams
-from twmr_core.simulation import THESIS_SCENARIOS, Scenario, evaluate_batch, pack_scenarios
 
 RTOL = 1e-9
 ATOL = 1e-12  # [m, rad, ...]: a physically negligible floor for metrics that converge to 0
 IDX = {name: j for j, name in enumerate(METRIC_NAMES)}
-# SPEC §9 default GA bounds
-LO = np.array([0.01, 0.01, 0.01, 0, 0, 0, 0, 0, 0, 0, 0], float)
-HI = np.array([10, 10, 10, 10, 10, 100, 10, 10, 100, 10, 10], float)
-LO_KAN = np.r_[LO[:3], LO[5:]]
-HI_KAN = np.r_[HI[:3], HI[5:]]
 
 
 def mismatch(a, b, rtol=RTOL, atol=ATOL):
@@ -48,12 +45,6 @@ def assert_agree(fast_out, plain_out, rtol=RTOL):
         raise AssertionError(f"{bad.sum()} metric values differ, first: individual {i}, "
                              f"scenario {s}, {METRIC_NAMES[m]}: fast {fast_out[i, s, m]!r} "
                              f"vs plain {plain_out[i, s, m]!r}")
-
-
-def random_gains(controller, n, seed):
-    rng = np.random.default_rng(seed)
-    lo, hi = (LO_KAN, HI_KAN) if controller == "kanayama" else (LO, HI)
-    return lo + (hi - lo) * rng.random((n, lo.size))
 
 
 def conditioned(controller, gains, scenarios, plain, **kw):
@@ -122,6 +113,24 @@ def test_saturation_and_anti_windup(anti_windup):
     assert_agree(fast_out[good][:, None], plain[good][:, None], rtol=2e-9)
 
 
+@pytest.mark.parametrize("controller,anti_windup", [("smc", "clamp"), ("smc", "backcalc"),
+                                                    ("kanayama", "clamp"),
+                                                    ("kanayama", "backcalc")])
+def test_saturation_and_anti_windup_smc_and_kanayama(controller, anti_windup):
+    plant = RobotParams(saturation=True)
+    opts = ControllerOptions(anti_windup=anti_windup)
+    gains = np.vstack([DEFAULT_GAINS[controller], random_gains(controller, 15, 5)])
+    kw = {"nominal": plant, "options": opts}
+    plain = evaluate_batch(controller, gains, THESIS_SCENARIOS, kernel="plain", **kw)
+    fast_out = evaluate_batch(controller, gains, THESIS_SCENARIOS, kernel="fast", **kw)
+    good = conditioned(controller, gains, THESIS_SCENARIOS, plain, **kw)
+    # the torque limit and the anti-windup are really at work in the runs compared
+    assert (plain[..., IDX["saturated_samples"]][good] > 100).sum() >= 10
+    no_aw = evaluate_batch(controller, gains, THESIS_SCENARIOS, kernel="plain", nominal=plant)
+    assert (no_aw[..., IDX["itae"]] != plain[..., IDX["itae"]]).sum() >= 10
+    assert_agree(fast_out[good][:, None], plain[good][:, None], rtol=2e-9)
+
+
 def test_disturbance_plant_mismatch_and_other_horizons():
     n1, n2 = 2000, 1500
     d = step(n1, 1e-3, amplitude=(30.0, 2.0), t0=0.5) + sinusoid(n1, 1e-3, (10.0, 1.0), 0.7)
@@ -157,19 +166,19 @@ def test_result_does_not_depend_on_the_batch_or_the_thread_split():
     np.testing.assert_array_equal(alone, whole[[0, 33, 69]])
     opts = ControllerOptions()
     out = np.zeros_like(whole)
-    fast.run_batch(1, gains, opts.to_array(), opts.membership, RobotParams().to_array(), packed,
+    run_fast(1, gains, opts.to_array(), opts.membership, RobotParams().to_array(), packed,
                    out, n_threads=3)
     np.testing.assert_array_equal(out, whole)
 
 
 def test_out_of_range_lanes_fall_back_to_the_reference_kernel():
     # |theta| > TH_LIM from the start: every lane is redone with _run, bit for bit
-    scen = [Scenario("line", (0.0, 0.0, 2.0 * fast.TH_LIM))]
+    scen = [Scenario("line", (0.0, 0.0, 2.0 * libm.TH_LIM))]
     gains = random_gains("smc", 5, 7)
     opts = ControllerOptions()
     packed = pack_scenarios(scen)
     out = np.zeros((5, 1, len(METRIC_NAMES)))
-    n_redo = fast.run_batch(0, gains, opts.to_array(), opts.membership,
+    n_redo = run_fast(0, gains, opts.to_array(), opts.membership,
                             RobotParams().to_array(), packed, out)
     assert n_redo == 5
     np.testing.assert_array_equal(out, evaluate_batch("smc", gains, scen, kernel="plain"))
@@ -178,13 +187,13 @@ def test_out_of_range_lanes_fall_back_to_the_reference_kernel():
 def test_fast_spins_take_the_exact_stage_headings():
     """Two converging runs whose |omega| passes 785 rad/s: some RK4 steps rotate by more than
     D_LIM and are redone with _sincos of the stage headings."""
-    from twmr_core.simulation import simulate
+    from twmr_core import simulate
 
     gains = random_gains("afsmc", 40, 1)[[2, 33]]
     scen = [THESIS_SCENARIOS[3]]
     for g in gains:
         omega = simulate("afsmc", g, scen[0]).column("omega")
-        assert np.abs(omega).max() * 1e-3 > fast.D_LIM  # the redo path is exercised
+        assert np.abs(omega).max() * 1e-3 > libm.D_LIM  # the redo path is exercised
     plain = evaluate_batch("afsmc", gains, scen, kernel="plain")
     assert conditioned("afsmc", gains, scen, plain).all()
     assert_agree(evaluate_batch("afsmc", gains, scen, kernel="fast"), plain)
@@ -206,20 +215,20 @@ def test_auto_falls_back_where_fast_does_not_apply():
 
 def test_elementary_functions_are_within_an_ulp_or_two():
     rng = np.random.default_rng(8)
-    x = np.concatenate([rng.uniform(-10, 10, 20000), rng.uniform(-fast.TH_LIM, fast.TH_LIM, 2000)])
-    c, s = np.array([fast._sincos(v) for v in x]).T
+    x = np.concatenate([rng.uniform(-10, 10, 20000), rng.uniform(-libm.TH_LIM, libm.TH_LIM, 2000)])
+    c, s = np.array([libm._sincos(v) for v in x]).T
     # absolute error against the unit scale of sine and cosine
     assert np.max(np.abs(c - np.cos(x))) < 4e-16 and np.max(np.abs(s - np.sin(x))) < 4e-16
-    d = rng.uniform(-fast.D_LIM, fast.D_LIM, 5000)
-    assert np.max(np.abs(np.array([fast._kcos(v) for v in d]) - np.cos(d))) < 2.3e-16
-    assert np.max(np.abs(np.array([fast._ksin(v) for v in d]) - np.sin(d))
+    d = rng.uniform(-libm.D_LIM, libm.D_LIM, 5000)
+    assert np.max(np.abs(np.array([libm._kcos(v) for v in d]) - np.cos(d))) < 2.3e-16
+    assert np.max(np.abs(np.array([libm._ksin(v) for v in d]) - np.sin(d))
                   / np.spacing(np.abs(np.sin(d)))) <= 2
     e = np.concatenate([rng.uniform(-700, 700, 20000), rng.uniform(-5, 5, 20000)])
-    y = np.array([fast._exp(v) for v in e])
+    y = np.array([libm._exp(v) for v in e])
     assert np.max(np.abs(y - np.exp(e)) / np.spacing(np.exp(e))) <= 2
-    assert fast._exp(-800.0) == 0.0 and fast._exp(720.0) == math.inf
-    assert math.isnan(fast._exp(math.nan)) and fast._exp(0.0) == 1.0
-    assert np.isfinite(fast._exp(709.7)) and fast._exp(-744.0) > 0.0
+    assert libm._exp(-800.0) == 0.0 and libm._exp(720.0) == math.inf
+    assert math.isnan(libm._exp(math.nan)) and libm._exp(0.0) == 1.0
+    assert np.isfinite(libm._exp(709.7)) and libm._exp(-744.0) > 0.0
 
 
 def _has_avx2() -> bool:
@@ -242,8 +251,8 @@ def test_the_step_loops_are_vectorised():
     B = fast.BLOCK
     m = np.zeros(fast.NW * B)
     gb = np.ones(fast.NG * B)
-    fz = fast._membership(TABLE_4_1)
-    cp = fast._consts(ControllerOptions().to_array(), RobotParams().to_array(),
+    fz = blocks._membership(TABLE_4_1)
+    cp = blocks._consts(ControllerOptions().to_array(), RobotParams().to_array(),
                       RobotParams().to_array(), 1e-3)
     rs = (0.1, 0.2, 0.3, 1.0, 0.1, 0.9, 0.4)
     calls = [(fast._control, (m, m.copy(), gb, cp, 3, 0.003)),

@@ -23,9 +23,8 @@ from pipeline.tables import (
     scenario_label,
     with_dtypes,
 )
-from twmr_core import THESIS_GAINS, Scenario, evaluate_batch
+from twmr_core import COLUMN_UNITS, LOG_COLUMNS, THESIS_GAINS, Scenario, evaluate_batch
 from twmr_core.metrics import METRIC_NAMES, METRIC_UNITS
-from twmr_core.simulation import COLUMN_UNITS, LOG_COLUMNS
 
 
 def test_every_column_of_every_table_is_registered_with_a_description():

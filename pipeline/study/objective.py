@@ -49,10 +49,9 @@ def nominal_scenarios(exp: Experiment) -> list:
     the same for every individual, generation and seed.
     """
     rng = np.random.default_rng(exp.fitness.draw_seed)
-    spec = exp.disturbance.as_dict()
     out = []
     for s in exp.scenarios:
-        dist = make_disturbance(spec, s.n, s.dt, rng)
+        dist = make_disturbance(exp.disturbance, s.n, s.dt, rng)
         noise = measurement_noise(s.n, rng, exp.noise.std) if exp.noise.active else None
         out.append(s.build(plant=exp.plant, disturbance=dist, noise=noise))
     return out
