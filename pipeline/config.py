@@ -474,7 +474,11 @@ def _scenarios(v: _V, raw) -> tuple:
         if dt > T:
             v.fail(f"{key}.dt = {dt:g} must not exceed {key}.T = {T:g}")
         name = v.string(s.get("name", ""), f"{key}.name")
-        name = name or Scenario(traj, q0, T=T, dt=dt).name
+        try:
+            built = Scenario(traj, q0, T=T, dt=dt)
+        except ValueError as exc:  # e.g. more steps than a run may have
+            v.fail(f"{key} (T = {T:g}, dt = {dt:g}): {exc}")
+        name = name or built.name
         if name in names:
             v.fail(f"{key}.name {name!r} is used twice; give the scenarios distinct names")
         names.add(name)
@@ -490,6 +494,9 @@ def _bounds(v: _V, raw) -> tuple:
         given = v.table(raw.get(c), f"bounds.{c}", GENE_NAMES[c])
         for g, pair in given.items():
             b[g] = v.pair(pair, f"bounds.{c}.{g}")
+            if not math.isfinite(b[g][1] - b[g][0]):
+                v.fail(f"bounds.{c}.{g} = [{b[g][0]:g}, {b[g][1]:g}]: its width hi - lo "
+                       "overflows a float; keep it below 1.7e308")
         for g in ("lambda1",) if c != "kanayama" else ():
             if b[g][0] <= 0:
                 v.fail(f"bounds.{c}.{g} must have lo > 0 (the law divides by {g}), "
@@ -644,8 +651,25 @@ def load_experiment(path: str | Path) -> Experiment:
         raise ConfigError(f"{path}: no such experiment file") from None
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    d = parse_toml(text, path)
+    if not d:
+        raise ConfigError(f"{path}: the file sets nothing; refusing to run the default "
+                          "experiment from an empty file (give at least name = \"...\"; "
+                          "experiments/README.md lists the keys)")
+    return experiment_from_dict(d, str(path))
+
+
+def parse_toml(text: bytes, path: str | Path) -> dict:
+    """The TOML document ``text`` read from ``path``.
+
+    Raises
+    ------
+    ConfigError — not UTF-8, not valid TOML, or nested too deeply for the parser
+    """
     try:
-        d = tomllib.loads(text.decode("utf-8"))
+        return tomllib.loads(text.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{path}: invalid TOML: {exc}") from None
-    return experiment_from_dict(d, str(path))
+    except RecursionError:
+        raise ConfigError(f"{path}: invalid TOML: arrays or tables nested too deeply for the "
+                          "parser") from None

@@ -19,7 +19,7 @@ import pandas as pd
 from twmr_core import GENE_NAMES, METRIC_NAMES, evaluate_batch, pack_scenarios
 
 from .backends import STUDY_BACKENDS
-from .config import ConfigError, Experiment, experiment_from_dict, tomllib
+from .config import ConfigError, Experiment, experiment_from_dict, parse_toml
 from .errors import UserError
 from .storage import provenance, read_meta, write_table
 from .study.objective import aggregate, base_scenarios, fitness_scenarios
@@ -90,11 +90,13 @@ def apply_stress(exp: Experiment, path: str | Path) -> Experiment:
     """``exp`` with the [uncertainty], [disturbance] and [noise] of a stress TOML file."""
     p = Path(path)
     try:
-        d = tomllib.loads(p.read_text(encoding="utf-8"))
+        d = parse_toml(p.read_bytes(), path)
     except FileNotFoundError:
         raise UserError(f"{path}: no such stress file") from None
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise UserError(f"{path}: cannot read as TOML: {exc}") from None
+    except OSError as exc:
+        raise UserError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    except ConfigError as exc:
+        raise UserError(str(exc)) from None
     allowed = ("uncertainty", "disturbance", "noise")
     unknown = [k for k in d if k not in allowed]
     if unknown:

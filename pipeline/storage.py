@@ -113,10 +113,23 @@ def atomic_path(path: str | os.PathLike):
             os.fsync(fh.fileno())
         os.replace(tmp, path)
         _fsync_dir(path.parent)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise _renamed(exc, tmp, path) from None
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+def _renamed(exc: OSError, tmp: str, path: Path) -> OSError:
+    """``exc`` with the temporary file's name replaced by the user's ``path`` (the name a
+    full disk or a missing permission should be reported under)."""
+    text = (exc.strerror or str(exc)).replace(str(tmp), str(path))
+    if exc.errno is None:
+        return OSError(f"{path}: {text}" if str(path) not in text else text)
+    return OSError(exc.errno, text, str(path))
 
 
 def write_table(df: pd.DataFrame, path: str | os.PathLike, meta: dict) -> Path:
@@ -131,6 +144,14 @@ def write_table(df: pd.DataFrame, path: str | os.PathLike, meta: dict) -> Path:
 
 
 def read_meta(path: str | os.PathLike) -> dict:
-    """The ``twmr`` metadata block of a Parquet file written by :func:`write_table`."""
+    """The ``twmr`` metadata block of a Parquet file written by :func:`write_table`; of a
+    dataset folder (a table of :mod:`pipeline.tableset`), that of its last part, the run
+    committed last."""
+    path = Path(path)
+    if path.is_dir():
+        parts = sorted(p for p in path.glob("*.parquet") if not p.name.startswith((".", "_")))
+        if not parts:
+            return {}
+        path = parts[-1]
     md = pq.read_schema(path).metadata or {}
     return json.loads(md[META_KEY]) if META_KEY in md else {}

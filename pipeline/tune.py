@@ -24,19 +24,23 @@ from .backends import check_execution
 from .config import Experiment
 from .errors import UserError
 from .parallel import BatchEvaluator
-from .storage import provenance, read_meta, remove_stale_temporaries, write_table
+from .resources import LOG_BYTES_PER_SAMPLE, check_memory
+from .lock import experiment_lock
+from .storage import provenance, remove_stale_temporaries
 from .study.algorithms import get_algorithm
 from .study.objective import ExperimentFitness, fitness_scenarios, nominal_scenarios
 from .study.state import RunState
 from .tables import (
     ALL_GENES,
     EVALUATIONS_COLUMNS,
+    METRICS_COLUMNS,
     GA_COLUMNS,
     GENERATIONS_COLUMNS,
     TABLES,
     TUNE_TABLES,
     run_id,
 )
+from .tableset import MANIFEST, TableSetError, TableWriter, remove_old_snapshots, table_meta, validate
 
 # --------------------------------------------------------------------------------------------
 # The batch
@@ -102,20 +106,70 @@ def _run_tables(exp: Experiment, rid: str, res: RunState, scenarios: list) -> di
             "trajectories": pd.concat(trajs, ignore_index=True)}
 
 
+# Column types that pandas would not infer alike in every run's part
+_DTYPES = {"runs": {"seed": np.int64, "finished": bool, "n_evaluations": np.int64,
+                    "generations_done": np.int64},
+           "metrics": {"seed": np.int64}}
+
+
+def _typed(frames: dict) -> dict:
+    """One run's tables in their columns' order and types (every part of a table alike)."""
+    return {name: frames[name][list(cols)].astype(_DTYPES.get(name, {}))
+            for name, cols in TUNE_TABLES.items()}
+
+
 def _assemble(parts: list) -> dict:
-    out = {}
-    for name, cols in TUNE_TABLES.items():
-        df = pd.concat([p[name] for p in parts], ignore_index=True)
-        out[name] = df[list(cols)]
-    out["runs"] = out["runs"].astype({"seed": np.int64, "finished": bool,
-                                      "n_evaluations": np.int64, "generations_done": np.int64})
-    out["metrics"] = out["metrics"].astype({"seed": np.int64})
-    return out
+    """The tables of several runs, concatenated in run order."""
+    return {name: pd.concat([p[name] for p in parts], ignore_index=True) for name in TABLES}
 
 
-def _write_tables(tables: dict, out_dir: Path, meta: dict):
-    for name in TABLES:
-        write_table(tables[name], out_dir / f"{name}.parquet", {**meta, "table": name})
+def check_memory_of(exp: Experiment) -> None:
+    """Refuse an experiment whose run would not fit in memory, before allocating anything.
+
+    A run keeps every evaluation (population x (generations + 1) gene rows: in its state, its
+    checkpoint and its evaluations table), one generation's metrics on every fitness scenario,
+    and the logged simulations of its best individual on the nominal scenarios.
+    """
+    pop, gens = exp.ga.population, exp.ga.generations
+    n_fit = len(exp.scenarios) * (exp.fitness.draws if exp.fitness.robust != "none" else 1)
+    steps = [s.n + 1 for s in exp.scenarios]
+    need = (3 * pop * (gens + 1) * (len(ALL_GENES) + 3) * 8
+            + 2 * pop * n_fit * len(METRICS_COLUMNS) * 8
+            + 2 * sum(steps) * LOG_BYTES_PER_SAMPLE)
+    check_memory(need, f"{exp.source}: a run of ga.population = {pop} x ga.generations = "
+                 f"{gens} on {n_fit} fitness scenarios of up to {max(steps) - 1:,} steps",
+                 "lower ga.population, ga.generations or the scenarios' T")
+
+
+def _check_folder(out_dir: Path, exp: Experiment, resume: bool, force: bool) -> None:
+    """Before any run (under the folder's lock): refuse to replace another configuration's
+    results, and on --resume say what will happen to a damaged table set or a missing
+    checkpoint folder."""
+    intact = False
+    if (out_dir / "runs.parquet").exists() or (out_dir / MANIFEST).exists():
+        try:
+            validate(out_dir, TABLES)
+            intact = True
+        except TableSetError as exc:
+            if not resume and not force:
+                raise UserError(f"{exc}; give --resume to rebuild the tables from the "
+                                "checkpoints, or --force to start again") from None
+            print(f"twmr tune: {exc}; " + ("the tables are rebuilt from the checkpoints"
+                                           if resume else "--force: they are replaced"),
+                  file=sys.stderr)
+    if intact and (out_dir / "runs.parquet").exists() and not force:
+        old = table_meta(out_dir)
+        if old.get("config_hash") != exp.config_hash():
+            cfg = old.get("config") or {}
+            raise UserError(
+                f"{out_dir} holds the results of another configuration of '{exp.name}' "
+                f"(config {old.get('config_hash')}: controllers {cfg.get('controllers')}, "
+                f"seeds {cfg.get('seeds')}); this one (config {exp.config_hash()}) would "
+                "replace them: give another --out, or --force to replace them")
+    ckpt = out_dir / "checkpoints"
+    if resume and not (ckpt.is_dir() and any(ckpt.glob("*.pkl"))):
+        print(f"twmr tune: --resume: no checkpoints in {ckpt}; starting every run afresh",
+              file=sys.stderr)
 
 
 def reference_fitness(exp: Experiment, controller: str, evaluator) -> tuple[float, bool]:
@@ -130,7 +184,7 @@ def reference_fitness(exp: Experiment, controller: str, evaluator) -> tuple[floa
 def tune_experiment(exp: Experiment, out: str | Path = "results", *, n_jobs: int = 2,
                     backend: str = "threading", scheduler: str | None = None, resume: bool = False,
                     stop_after: int | None = None, progress: bool = True,
-                    force: bool = False) -> TuneResult:
+                    force: bool = False, wait: bool = False) -> TuneResult:
     """Run every (controller, seed) GA of ``exp`` and write the tables to ``out/<name>/``.
 
     Parameters
@@ -144,13 +198,13 @@ def tune_experiment(exp: Experiment, out: str | Path = "results", *, n_jobs: int
     force : bool — replace tables in ``out/<name>/`` that another configuration wrote (by
         default that is refused, so that e.g. a ``--seeds 1`` run cannot silently replace a
         five-seed batch)
+    wait : bool — wait for another process that holds ``out/<name>/`` (see
+        :mod:`pipeline.lock`) instead of failing at once
 
     Returns
     -------
     TuneResult
     """
-    from tqdm.auto import tqdm
-
     try:
         check_execution(n_jobs, backend, scheduler)
     except ValueError as exc:
@@ -159,30 +213,44 @@ def tune_experiment(exp: Experiment, out: str | Path = "results", *, n_jobs: int
     if stop_after is not None and stop_after < 0:
         raise UserError(f"--stop-after must be >= 0, got {stop_after}")
 
+    check_memory_of(exp)
     t0 = time.perf_counter()
     out_dir = Path(out) / exp.name
-    if out_dir.is_dir():
+    with experiment_lock(out_dir, "tune", wait=wait):
+        # only under the lock: another run's temporary files are live until it ends
         remove_stale_temporaries(out_dir)
+        remove_old_snapshots(out_dir)
         if (out_dir / "checkpoints").is_dir():
             remove_stale_temporaries(out_dir / "checkpoints")
-    old_runs = out_dir / "runs.parquet"
-    if old_runs.exists() and not force:
-        old = read_meta(old_runs)
-        if old.get("config_hash") != exp.config_hash():
-            cfg = old.get("config") or {}
-            raise UserError(
-                f"{out_dir} holds the results of another configuration of '{exp.name}' "
-                f"(config {old.get('config_hash')}: controllers {cfg.get('controllers')}, "
-                f"seeds {cfg.get('seeds')}); this one (config {exp.config_hash()}) would "
-                "replace them: give another --out, or --force to replace them")
+        _check_folder(out_dir, exp, resume, force)
+        return _tune_runs(exp, out_dir, algorithm, t0, n_jobs=n_jobs, backend=backend,
+                          scheduler=scheduler, resume=resume, stop_after=stop_after,
+                          progress=progress)
+
+
+def _finished_line(rid: str, res: RunState, t_run: float) -> str:
+    """The plain line of a finished run (for logs: stderr not a terminal)."""
+    state = "finished" if res.finished else f"stopped at generation {res.gen}"
+    return (f"twmr tune: {rid} {state}: best {res.best_fitness:.6g}, "
+            f"{time.perf_counter() - t_run:.1f} s")
+
+
+def _tune_runs(exp: Experiment, out_dir: Path, algorithm, t0: float, *, n_jobs, backend,
+               scheduler, resume, stop_after, progress) -> TuneResult:
+    """Every run of ``exp``, each committed to ``out_dir``'s table set when it ends (the
+    caller holds the folder's lock)."""
+    from tqdm.auto import tqdm
+
     key = run_key(exp)
     packed = pack_scenarios(fitness_scenarios(exp), exp.nominal)
     table_scenarios = nominal_scenarios(exp)
     result = TuneResult(exp, out_dir)
+    writer = TableWriter(out_dir, TABLES)
     parts = []
     meta = provenance(exp.to_dict(), experiment=exp.name, config_hash=exp.config_hash(),
                       run_key=key, operators=exp.ga.as_dict(),
                       execution={"n_jobs": n_jobs, "backend": backend})
+    lines = progress and not sys.stderr.isatty()
     for controller in exp.controllers:
         with BatchEvaluator(controller, packed, exp.nominal, exp.options, n_jobs=n_jobs,
                             backend=backend, scheduler=scheduler) as evaluator:
@@ -192,6 +260,7 @@ def tune_experiment(exp: Experiment, out: str | Path = "results", *, n_jobs: int
             fitness = ExperimentFitness(exp, evaluator)
             for seed in exp.seeds:
                 rid = run_id(controller, seed)
+                t_run = time.perf_counter()
                 with tqdm(total=exp.ga.generations, desc=rid, unit="gen",
                           disable=None if progress else True, file=sys.stderr,
                           dynamic_ncols=True, leave=True) as bar:
@@ -199,12 +268,14 @@ def tune_experiment(exp: Experiment, out: str | Path = "results", *, n_jobs: int
                                  checkpoint=out_dir / "checkpoints" / f"{rid}.pkl",
                                  resume=resume, stop_after=stop_after, progress=bar)
                 result.runs[rid] = res
-                parts.append(_run_tables(exp, rid, res, table_scenarios))
+                parts.append(_typed(_run_tables(exp, rid, res, table_scenarios)))
                 result.wall_s = time.perf_counter() - t0
-                result.tables = _assemble(parts)
-                _write_tables(result.tables, out_dir,
-                              {**meta, "reference_fitness": result.reference_fitness,
-                               "batch_wall_s": result.wall_s})
+                writer.commit(rid, parts[-1], {**meta,
+                                               "reference_fitness": result.reference_fitness,
+                                               "batch_wall_s": result.wall_s})
+                if lines:
+                    print(_finished_line(rid, res, t_run), file=sys.stderr, flush=True)
+    result.tables = _assemble(parts)
     return result
 
 

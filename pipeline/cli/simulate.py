@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import sys
 from pathlib import Path
 
 from twmr_core import GENE_NAMES, PUBLIC_COLUMNS, RobotParams, Scenario, simulate
@@ -22,7 +23,9 @@ from twmr_core.params import CONTROLLERS, DEFAULT_GAINS, ControllerOptions
 from twmr_core.references import TRAJECTORIES
 from twmr_core.simulation import COLUMN_UNITS
 
+from ..config import default_bounds
 from ..errors import UserError
+from ..resources import LOG_BYTES_PER_SAMPLE, check_memory
 from ..storage import provenance, write_table
 
 
@@ -73,8 +76,12 @@ def metrics_json(metrics: dict) -> dict:
 
 
 def _check_out(out: str) -> None:
-    """Fail before simulating, not after, when --out cannot be written."""
+    """Fail before simulating, not after, when --out cannot be written (or names another
+    format: the time series is always Parquet)."""
     path = Path(out)
+    if path.suffix and path.suffix.lower() not in (".parquet", ".pq"):
+        raise UserError(f"--out {out}: the time series is written as Parquet, not "
+                        f"{path.suffix}; give a name ending in .parquet")
     if path.is_dir():
         raise UserError(f"--out {out} is a directory; give a file name such as {out}/run.parquet")
     for parent in path.parents:
@@ -84,6 +91,18 @@ def _check_out(out: str) -> None:
             if not os.access(parent, os.W_OK):
                 raise UserError(f"--out {out}: no permission to write in {parent}")
             break
+
+
+def _warn_outside_bounds(controller: str, gains) -> None:
+    """One warning line naming the gains outside what ``twmr tune`` may pick (its default
+    bounds): a negative gain, say, which the GA never tries."""
+    bounds = default_bounds(controller)
+    out = [f"{g} = {x:g} (not in [{bounds[g][0]:g}, {bounds[g][1]:g}])"
+           for g, x in zip(GENE_NAMES[controller], gains, strict=True)
+           if not bounds[g][0] <= x <= bounds[g][1]]
+    if out:
+        print(f"twmr simulate: warning: outside the tune bounds: {', '.join(out)}",
+              file=sys.stderr)
 
 
 def run(args) -> int:
@@ -108,6 +127,14 @@ def run(args) -> int:
         raise UserError(f"--T must be > 0, got {args.T}")
     if args.dt <= 0:
         raise UserError(f"--dt must be > 0, got {args.dt}")
+    _warn_outside_bounds(args.controller, gains)
+    if args.anti_windup != "none" and args.tau_max is None:
+        print(f"twmr simulate: warning: --anti-windup {args.anti_windup} has no effect "
+              "without --tau-max (no torque saturation to wind up against)", file=sys.stderr)
+    samples = round(args.T / args.dt) + 1
+    check_memory((2 if args.out else 1) * samples * LOG_BYTES_PER_SAMPLE,
+                 f"--T {args.T:g} --dt {args.dt:g} ({samples:,} logged samples)",
+                 "lower --T or raise --dt")
     robot = {"d": args.robot_d, "m": args.robot_m, "I": args.robot_I}
     if args.tau_max is not None:
         robot.update(saturation=True, tau_max=args.tau_max)

@@ -32,6 +32,8 @@ examples:
 
 from __future__ import annotations
 
+import sys
+
 from ..backends import BACKENDS
 from ..study.algorithms import ALGORITHMS
 
@@ -62,6 +64,9 @@ def add_arguments(p):
     p.add_argument("--force", action="store_true",
                    help="replace results that another configuration of this experiment wrote "
                         "in --out (refused by default)")
+    p.add_argument("--wait", action="store_true",
+                   help="when another twmr process is writing OUT/<experiment>/, wait for it "
+                        "to end (default: fail at once, naming it)")
     p.add_argument("--stop-after", type=int, default=None, metavar="GEN",
                    help="stop each run after generation GEN, as an interruption would "
                         "(for testing --resume)")
@@ -81,10 +86,16 @@ def run(args) -> int:
         overrides["ga"] = {**exp.to_dict()["ga"], "algorithm": args.algorithm}
     if overrides:
         exp = exp.with_overrides(**overrides)
-    result = tune_experiment(exp, args.out, n_jobs=args.n_jobs, backend=args.backend,
-                             scheduler=args.scheduler, resume=args.resume,
-                             stop_after=args.stop_after, progress=not args.no_progress,
-                             force=args.force)
+    try:
+        result = tune_experiment(exp, args.out, n_jobs=args.n_jobs, backend=args.backend,
+                                 scheduler=args.scheduler, resume=args.resume,
+                                 stop_after=args.stop_after, progress=not args.no_progress,
+                                 force=args.force, wait=args.wait)
+    except KeyboardInterrupt:
+        print(f"twmr tune: every run is checkpointed after each generation: the same command "
+              f"with --resume continues where this one stopped (in {args.out}/{exp.name}/)",
+              file=sys.stderr)
+        raise
     print(summary(result))
     print(tables_line(result))
     return 0

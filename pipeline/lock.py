@@ -1,0 +1,85 @@
+"""One writer per experiment folder: an exclusive lock held for a whole ``tune`` or
+``robustness`` run, and the record of who holds it.
+
+The lock is :mod:`filelock`'s on ``<folder>/.lock``: on POSIX an ``flock`` that the kernel
+releases when its process ends, however it ends (``kill -9`` included), so a lock left by a
+killed run never blocks the next one. Beside it, ``<folder>/.lock.json`` names the holder (pid,
+host, command, start time, UTC); it is written after the lock is taken and only read to explain
+a refusal, so a stale record (of a killed holder) is harmless and is overwritten by the next one.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import socket
+import sys
+import time
+from pathlib import Path
+
+from .errors import UserError
+
+LOCK_FILE = ".lock"
+HOLDER_FILE = ".lock.json"
+
+
+def holder(folder: str | os.PathLike) -> str:
+    """The holder of ``folder``'s lock as one phrase, e.g. ``'twmr tune (pid 4242 on node1,
+    since 2026-12-15 07:46:49 UTC)'``; 'another process' when its record cannot be read."""
+    try:
+        h = json.loads((Path(folder) / HOLDER_FILE).read_text(encoding="utf-8"))
+        return (f"twmr {h['command']} (pid {h['pid']} on {h['host']}, "
+                f"since {h['started']})")
+    except (OSError, ValueError, KeyError, TypeError):
+        return "another process"
+
+
+def _write_holder(folder: Path, command: str) -> None:
+    from .storage import atomic_path
+
+    record = {"pid": os.getpid(), "host": socket.gethostname(), "command": command,
+              "started": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())}
+    with atomic_path(folder / HOLDER_FILE) as tmp:
+        Path(tmp).write_text(json.dumps(record), encoding="utf-8")
+
+
+@contextlib.contextmanager
+def experiment_lock(folder: str | os.PathLike, command: str, wait: bool = False):
+    """Hold the exclusive lock of the experiment folder ``folder`` (created if missing).
+
+    Parameters
+    ----------
+    folder : the experiment's results folder, e.g. ``results/thesis``
+    command : what holds it ('tune', 'robustness'), for the holder record
+    wait : wait for the holder to finish instead of failing at once
+
+    Raises
+    ------
+    UserError — ``folder`` is locked and ``wait`` is False (the message names the holder), or
+        the lock file cannot be created
+    """
+    from filelock import FileLock, Timeout
+
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        lock = FileLock(folder / LOCK_FILE, timeout=0)
+        try:
+            lock.acquire()
+        except Timeout:
+            if not wait:
+                raise UserError(f"{folder} is in use by {holder(folder)}: wait for it to end, "
+                                "or give --wait") from None
+            print(f"twmr {command}: waiting for {holder(folder)} to release {folder}",
+                  file=sys.stderr, flush=True)
+            lock.acquire(timeout=-1)
+    except OSError as exc:
+        raise UserError(f"{folder}: cannot lock: {exc.strerror or exc}") from None
+    try:
+        _write_holder(folder, command)
+        yield folder
+    finally:
+        with contextlib.suppress(OSError):
+            (folder / HOLDER_FILE).unlink()
+        lock.release()
