@@ -21,9 +21,11 @@ from twmr_core import GENE_NAMES, METRIC_NAMES, evaluate_batch, pack_scenarios
 from .backends import STUDY_BACKENDS
 from .config import ConfigError, Experiment, experiment_from_dict, parse_toml
 from .errors import UserError
-from .storage import provenance, read_meta, write_table
+from .lock import experiment_lock
+from .storage import provenance, write_table
 from .study.objective import aggregate, base_scenarios, fitness_scenarios
-from .tables import DRAW_FIELDS, ROBUSTNESS_COLUMNS, run_id
+from .tables import DRAW_FIELDS, ROBUSTNESS_COLUMNS, TABLES, run_id
+from .tableset import read_manifest, read_tables, table_meta
 from .uncertainty import draw_plants, scenarios_for_draw
 
 RUNS_FILE = "runs.parquet"
@@ -52,13 +54,16 @@ def load_runs(results_dir: str | Path) -> tuple[Experiment, pd.DataFrame]:
     path = results_dir / RUNS_FILE
     if not results_dir.is_dir():
         raise UserError(f"{results_dir}: no such results folder")
-    if not path.is_file():
+    if not path.exists():
+        inside = sorted(p.parent for p in results_dir.glob(f"*/{RUNS_FILE}"))
+        if inside:
+            raise UserError(f"{results_dir} holds no {RUNS_FILE} but experiment folders: "
+                            f"{', '.join(map(str, inside))}; give one of them to --results")
         raise UserError(f"{path}: no such file (run 'twmr tune' first)")
-    try:
-        meta = read_meta(path)
-        runs = pd.read_parquet(path)
-    except Exception as exc:  # a truncated or foreign file
-        raise UserError(f"{path}: cannot read as a twmr Parquet table: {exc}") from None
+    # the whole table set is checked against its manifest; an older folder's runs.parquet alone
+    check = TABLES if read_manifest(results_dir) is not None else ("runs",)
+    runs = read_tables(results_dir, ("runs",), check=check)["runs"]
+    meta = table_meta(results_dir)
     config = meta.get("config")
     if not isinstance(config, dict):
         raise UserError(f"{path}: no experiment config in its metadata")
@@ -162,9 +167,47 @@ def _tasks(exp, conds, genes, draws, seed, chunk):
                                              exp.nominal, exp.options)
 
 
+class _Progress:
+    """The study's progress on stderr: a tqdm bar over its tasks on a terminal; otherwise one
+    plain line per run when the last task of its controller is done (run_id, the run's nominal
+    fitness, the elapsed time). Disabled: silent."""
+
+    def __init__(self, tasks: list, run_info: list, enabled: bool):
+        from tqdm.auto import tqdm
+
+        self.enabled, self.t0 = enabled, time.perf_counter()
+        self.left = {}
+        for t in tasks:
+            ctrl = t[1][0][3]
+            self.left[ctrl] = self.left.get(ctrl, 0) + 1
+        self.run_info = run_info
+        self.lines = enabled and not sys.stderr.isatty()
+        self.bar = tqdm(total=len(tasks), desc="robustness", unit="task", file=sys.stderr,
+                        disable=None if enabled and not self.lines else True)
+
+    def __enter__(self) -> _Progress:
+        return self
+
+    def __exit__(self, *exc):
+        self.bar.close()
+
+    def done(self, result):
+        """Count one finished task (``(key, metrics)`` of :func:`_evaluate`); returns it."""
+        ctrl = result[0][3]
+        self.bar.update(1)
+        self.left[ctrl] -= 1
+        if self.lines and self.left[ctrl] == 0:
+            for r in (r for r in self.run_info if r["controller"] == ctrl):
+                print(f"twmr robustness: {r['run_id']} done: run fitness "
+                      f"{r['run_fitness']:.6g}, {time.perf_counter() - self.t0:.1f} s",
+                      file=sys.stderr, flush=True)
+        return result
+
+
 def study(exp: Experiment, runs: pd.DataFrame, draws: int, seed: int, n_jobs: int = 1,
           backend: str = "threading", success_tol: float = SUCCESS_TOL,
-          only_best: bool = False, chunk: int = CHUNK_DRAWS) -> pd.DataFrame:
+          only_best: bool = False, chunk: int = CHUNK_DRAWS,
+          progress: bool = False) -> pd.DataFrame:
     """Run the Monte Carlo study (see the module docstring) and return its table.
 
     Parameters
@@ -178,6 +221,7 @@ def study(exp: Experiment, runs: pd.DataFrame, draws: int, seed: int, n_jobs: in
     success_tol : float — final e_pos threshold of success [m]
     only_best : bool — evaluate only each controller's best run (lowest nominal fitness)
     chunk : int — draws per task
+    progress : bool — a progress bar on a terminal; else one line per finished run on stderr
 
     Returns
     -------
@@ -211,11 +255,13 @@ def study(exp: Experiment, runs: pd.DataFrame, draws: int, seed: int, n_jobs: in
     draw_tab = pd.DataFrame([d.as_dict() for d in draw_plants(
         conds[False], np.random.default_rng(seed), draws)]).set_index("draw")
 
-    tasks = _tasks(exp, conds, genes, draws, seed, chunk)
+    tasks = list(_tasks(exp, conds, genes, draws, seed, chunk))
     if n_jobs == 1:
-        results = [f(*a, **kw) for f, a, kw in tasks]
+        done = (f(*a, **kw) for f, a, kw in tasks)
     else:
-        results = Parallel(n_jobs=n_jobs, backend=backend)(tasks)
+        done = Parallel(n_jobs=n_jobs, backend=backend, return_as="generator")(tasks)
+    with _Progress(tasks, run_info, enabled=progress) as bar:
+        results = [bar.done(r) for r in done]
 
     info = {c: [r for r in run_info if r["controller"] == c] for c in ctrl_order}
     frames = []
@@ -269,7 +315,8 @@ def summarize(table: pd.DataFrame, best_only: bool = True) -> pd.DataFrame:
 def run_study(results: str | Path, *, draws: int = 200, seed: int | None = None,
               n_jobs: int = 2, backend: str = "threading", runs: str = "all",
               success_tol: float | None = None, stress: str | Path | None = None,
-              out: str | Path | None = None) -> tuple[pd.DataFrame, Path, float]:
+              out: str | Path | None = None, progress: bool = False,
+              wait: bool = False) -> tuple[pd.DataFrame, Path, float]:
     """Run the study on a results folder and write its table (``twmr robustness``).
 
     Parameters
@@ -284,6 +331,9 @@ def run_study(results: str | Path, *, draws: int = 200, seed: int | None = None,
         :data:`SUCCESS_TOL`)
     stress : path, optional — TOML replacing [uncertainty], [disturbance] and/or [noise]
     out : path, optional — the table (default: <results>/robustness.parquet)
+    progress : bool — show progress on stderr (see :class:`_Progress`)
+    wait : bool — wait for another process that holds the results folder (a tune or another
+        study, :mod:`pipeline.lock`) instead of failing at once
 
     Returns
     -------
@@ -302,33 +352,36 @@ def run_study(results: str | Path, *, draws: int = 200, seed: int | None = None,
     success_tol = SUCCESS_TOL if success_tol is None else success_tol
     if not (math.isfinite(success_tol) and success_tol > 0):
         raise UserError(f"--success-tol must be a finite number > 0, got {success_tol}")
-    runs_mode = runs
-    exp, runs = load_runs(results)
-    if "finished" in runs.columns and not runs.finished.all():
-        print(f"twmr robustness: note: {int((~runs.finished).sum())} run(s) did not finish all "
-              f"generations; their best-so-far gains are evaluated", file=sys.stderr)
-    if stress:
-        exp = apply_stress(exp, stress)
-    seed = exp.fitness.draw_seed + 1 if seed is None else seed
-    if exp.fitness.robust != "none" and seed == exp.fitness.draw_seed:
-        print(f"twmr robustness: note: seed {seed} is the GA's fitness.draw_seed: the first "
-              f"{exp.fitness.draws} draws are the ones the gains were tuned on", file=sys.stderr)
-    out_path = Path(out) if out else Path(results) / OUT_FILE
-    t0 = time.perf_counter()
-    table = study(exp, runs, draws, seed, n_jobs=n_jobs, backend=backend,
-                  success_tol=success_tol, only_best=runs_mode == "best")
-    elapsed = time.perf_counter() - t0
-    conds = conditions(exp)
-    meta = provenance(exp.to_dict(), robustness={
-        "draws": draws, "seed": seed, "runs": runs_mode, "success_tol": success_tol,
-        "stress": stress, "results": str(results),
-        "disturbed_condition": {"disturbance": conds[True].disturbance.as_dict(),
-                                "noise": conds[True].noise.as_dict()},
-        "saturation_condition": {"tau_max": exp.plant.tau_max, "motor": exp.plant.motor},
-        "gains": _gains_meta(runs),
-        "elapsed_s": round(elapsed, 3), "n_jobs": n_jobs, "backend": backend})
-    write_table(table, out_path, meta)
-    return table, out_path, elapsed
+    if not Path(results).is_dir():
+        raise UserError(f"{results}: no such results folder")
+    with experiment_lock(results, "robustness", wait=wait):
+        runs_mode = runs
+        exp, runs = load_runs(results)
+        if "finished" in runs.columns and not runs.finished.all():
+            print(f"twmr robustness: note: {int((~runs.finished).sum())} run(s) did not finish all "
+                  f"generations; their best-so-far gains are evaluated", file=sys.stderr)
+        if stress:
+            exp = apply_stress(exp, stress)
+        seed = exp.fitness.draw_seed + 1 if seed is None else seed
+        if exp.fitness.robust != "none" and seed == exp.fitness.draw_seed:
+            print(f"twmr robustness: note: seed {seed} is the GA's fitness.draw_seed: the first "
+                  f"{exp.fitness.draws} draws are the ones the gains were tuned on", file=sys.stderr)
+        out_path = Path(out) if out else Path(results) / OUT_FILE
+        t0 = time.perf_counter()
+        table = study(exp, runs, draws, seed, n_jobs=n_jobs, backend=backend,
+                      success_tol=success_tol, only_best=runs_mode == "best", progress=progress)
+        elapsed = time.perf_counter() - t0
+        conds = conditions(exp)
+        meta = provenance(exp.to_dict(), robustness={
+            "draws": draws, "seed": seed, "runs": runs_mode, "success_tol": success_tol,
+            "stress": stress, "results": str(results),
+            "disturbed_condition": {"disturbance": conds[True].disturbance.as_dict(),
+                                    "noise": conds[True].noise.as_dict()},
+            "saturation_condition": {"tau_max": exp.plant.tau_max, "motor": exp.plant.motor},
+            "gains": _gains_meta(runs),
+            "elapsed_s": round(elapsed, 3), "n_jobs": n_jobs, "backend": backend})
+        write_table(table, out_path, meta)
+        return table, out_path, elapsed
 
 
 def _gains_meta(runs: pd.DataFrame) -> dict:

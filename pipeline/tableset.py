@@ -263,7 +263,8 @@ def validate(folder: str | os.PathLike, tables: tuple) -> dict | None:
     return manifest
 
 
-def read_tables(folder: str | os.PathLike, tables: tuple, columns: dict | None = None) -> dict:
+def read_tables(folder: str | os.PathLike, tables: tuple, columns: dict | None = None,
+                check: tuple | None = None) -> dict:
     """Validate ``folder`` (see :func:`validate`) and read ``tables`` from the one snapshot
     it validated.
 
@@ -272,13 +273,14 @@ def read_tables(folder: str | os.PathLike, tables: tuple, columns: dict | None =
     folder : the experiment folder
     tables : names of the tables to read
     columns : {table: list of columns}, optional — read only those of a table
+    check : names of the tables to validate (default: ``tables``)
 
     Returns
     -------
     dict — {table: DataFrame}
     """
     folder = Path(folder)
-    manifest = validate(folder, tables)
+    manifest = validate(folder, tables if check is None else check)
     root = _root(folder) if manifest is not None else folder
     columns = columns or {}
     out = {}

@@ -28,6 +28,7 @@ from pipeline.report.results import Setup, labelled_runs, load_results
 from pipeline.report.sections.tuning import section_controllers
 from pipeline.report.thesis import THESIS_ABSTRACT, THESIS_REPORTED, thesis_reported
 from pipeline.storage import read_meta, write_table
+from pipeline.tables import TUNE_TABLES
 from twmr_core import GENE_NAMES, THESIS_GAINS, RobotParams
 from twmr_core.metrics import metrics_from_series
 
@@ -92,7 +93,7 @@ def test_every_table_and_figure_exists(built):
         assert (out / link).is_file(), link
     assert (out / "headline.md").read_text().count("\n|") >= 5
     # the tune ran into --results, and no temporary folder is left next to the report
-    assert (built / "results" / "tiny" / "runs.parquet").is_file()
+    assert (built / "results" / "tiny" / "runs.parquet").is_dir()
     assert [p.name for p in built.iterdir() if p.name.startswith(".")] == []
 
 
@@ -186,9 +187,22 @@ def test_ga_tables_equal_the_runs(built):
     assert smc["diverged"].sum() == 2
 
 
+def _single_files(folder):
+    """Turn a tune's table set into the older layout (one file per table, no manifest), which
+    a test may then edit as a tune caught between its writes would have left it."""
+    for name in TUNE_TABLES:
+        path = folder / f"{name}.parquet"
+        df, meta = pd.read_parquet(path), read_meta(path)
+        shutil.rmtree(path)
+        write_table(df, path, meta)
+    (folder / "manifest.json").unlink()
+    shutil.rmtree(folder / ".current")
+
+
 def test_failure_leaves_the_old_report_and_no_temp(built, tmp_path, monkeypatch):
     results = tmp_path / "results"
     shutil.copytree(built / "results", results)
+    _single_files(results / "tiny")
     out = tmp_path / "report"
     out.mkdir()
     (out / "README.md").write_text("old report\n")
@@ -277,6 +291,7 @@ def test_unfinished_runs_are_left_out_and_listed(built, tmp_path):
     src = built / "results" / "tiny"
     dst = tmp_path / "tiny"
     shutil.copytree(src, dst)
+    _single_files(dst)
     # a tune caught between its writes: smc-s2 is in runs.parquet but has no metrics yet
     met = pd.read_parquet(dst / "metrics.parquet")
     met[met["run_id"] != "smc-s2"].to_parquet(dst / "metrics.parquet")
@@ -328,6 +343,7 @@ def test_runs_the_config_asks_for_but_never_ran_are_listed(built, tmp_path):
     """A batch killed before its last runs: the report names what is missing."""
     dst = tmp_path / "tiny"
     shutil.copytree(built / "results" / "tiny", dst)
+    _single_files(dst)
     meta = read_meta(dst / "runs.parquet")
     runs = pd.read_parquet(dst / "runs.parquet")
     write_table(runs[runs["run_id"] != "smc-s2"], dst / "runs.parquet", meta)

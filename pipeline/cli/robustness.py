@@ -53,6 +53,11 @@ def add_arguments(p):
     p.add_argument("--stress", default=None, metavar="FILE",
                    help="TOML with [uncertainty], [disturbance] and/or [noise] replacing the "
                         "experiment's")
+    p.add_argument("--wait", action="store_true",
+                   help="when another twmr process is writing the results folder, wait for it "
+                        "to end (default: fail at once, naming it)")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar, and no line per finished run")
     p.add_argument("--out", default=None, metavar="FILE",
                    help="output Parquet (default: <results>/robustness.parquet)")
 
@@ -65,7 +70,7 @@ def run(args) -> int:
     table, out_path, elapsed = run_study(
         args.results, draws=args.draws, seed=args.seed, n_jobs=args.n_jobs,
         backend=args.backend, runs=args.runs, success_tol=args.success_tol, stress=args.stress,
-        out=args.out)
+        out=args.out, progress=not args.no_progress, wait=args.wait)
     with pd.option_context("display.width", 120, "display.max_columns", 20):
         print(summarize(table).to_string(index=False, float_format=lambda x: f"{x:.4g}"))
     print(f"wrote {out_path} ({len(table)} rows, {elapsed:.1f} s)")

@@ -14,9 +14,9 @@ from twmr_core.metrics import METRIC_NAMES
 
 from ..config import experiment_from_dict
 from ..errors import UserError
-from ..storage import read_meta
 from ..study.objective import aggregate, fitness_scenarios, nominal_scenarios
-from ..tables import run_id
+from ..tables import TABLES, run_id
+from ..tableset import read_tables, table_meta
 
 CONTROLLER_ORDER = ("afsmc", "smc", "kanayama")  # the order of every per-controller listing
 _DIVERGED = METRIC_NAMES.index("diverged")
@@ -115,22 +115,17 @@ def load_results(path: Path) -> ResultSet:
 
     Only finished runs with metrics on every scenario are kept (a tune still running, or one
     interrupted, leaves others); the ones left out are listed in ``ResultSet.left_out``.
-    trajectories.parquet must exist but is not read: the report re-simulates the best runs
-    and checks them against metrics.parquet. Of evaluations.parquet only the diverged flags
-    are read.
+    The whole table set is first checked against its manifest (:mod:`pipeline.tableset`):
+    a truncated or foreign table is a one-line error naming it. trajectories.parquet is not
+    read: the report re-simulates the best runs and checks them against metrics.parquet. Of
+    evaluations.parquet only the diverged flags are read.
     """
-    tables = {}
-    for name in ("runs", "generations", "metrics", "trajectories", "evaluations"):
-        f = path / f"{name}.parquet"
-        if not f.exists():
-            raise UserError(f"{f} is missing: the experiment {path.name!r} is incomplete "
-                            "(re-run twmr tune)")
-        if name == "evaluations":
-            ev = pd.read_parquet(f, columns=["run_id", "fitness", "diverged"])
-            flags = ev.groupby(["run_id", "fitness"])["diverged"].any()
-        elif name != "trajectories":
-            tables[name] = pd.read_parquet(f)
-    config = read_meta(path / "runs.parquet").get("config")
+    tables = read_tables(path, ("runs", "generations", "metrics", "evaluations"),
+                         columns={"evaluations": ["run_id", "fitness", "diverged"]},
+                         check=TABLES)
+    ev = tables.pop("evaluations")
+    flags = ev.groupby(["run_id", "fitness"])["diverged"].any()
+    config = table_meta(path).get("config")
     if not config:
         raise UserError(f"{path / 'runs.parquet'} holds no experiment config in its metadata")
     try:
