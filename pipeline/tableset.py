@@ -98,18 +98,17 @@ class TableWriter:
         number = max([_snapshot_number(p) for p in snaps.iterdir()] + [0]) + 1
         snap = snaps / f"{number:06d}"
         snap.mkdir()
+        parts = {}
         for t in self.tables:
             (snap / f"{t}.parquet").mkdir()
             kept = [p for p in self.parts[t] if p["run_id"] != run_id]
             for p in kept:
                 os.link(self.snapshot / f"{t}.parquet" / p["file"],
                         snap / f"{t}.parquet" / p["file"])
-            pos = len(kept)
-            name = f"{pos:04d}-{run_id}.parquet"
+            name = f"{len(kept):04d}-{run_id}.parquet"
             path = write_table(frames[t], snap / f"{t}.parquet" / name, {**meta, "table": t})
-            kept.append({"file": name, "run_id": run_id, "rows": len(frames[t]),
-                         "bytes": path.stat().st_size, "sha256": sha256(path)})
-            self.parts[t] = kept
+            parts[t] = kept + [{"file": name, "run_id": run_id, "rows": len(frames[t]),
+                                "bytes": path.stat().st_size, "sha256": sha256(path)}]
             _fsync_dir(snap / f"{t}.parquet")
         try:
             previous = _snapshot_number(Path(os.readlink(self.folder / CURRENT)))
@@ -117,22 +116,24 @@ class TableWriter:
             previous = None
         manifest = {"format": FORMAT, "snapshot": number, "previous": previous,
                     "meta": _jsonable(meta),
-                    "tables": {t: {"rows": sum(p["rows"] for p in self.parts[t]),
-                                   "parts": self.parts[t]} for t in self.tables}}
+                    "tables": {t: {"rows": sum(p["rows"] for p in parts[t]),
+                                   "parts": parts[t]} for t in self.tables}}
         with atomic_path(snap / MANIFEST) as tmp:
             Path(tmp).write_text(json.dumps(manifest, indent=1), encoding="utf-8")
         _fsync_dir(snap)
         _fsync_dir(snaps)
+        self._link_tables()  # dangling until the first commit: no table yet, as before it
         _symlink(f"{SNAPSHOTS}/{snap.name}", self.folder / CURRENT)   # the commit
         _fsync_dir(self.folder)
+        self.parts = parts
         self.snapshot = snap
-        self._link_tables()
         remove_old_snapshots(self.folder)
         return snap
 
     def _link_tables(self) -> None:
         """Make the user-facing paths (``runs.parquet``, ``manifest.json``) point through
-        ``.current``; replaces the single files of the older layout."""
+        ``.current``; replaces the single files of the older layout (not atomically: a kill
+        there leaves the older tables gone, the checkpoints rebuild them)."""
         for name in [f"{t}.parquet" for t in self.tables] + [MANIFEST]:
             path, target = self.folder / name, f"{CURRENT}/{name}"
             if path.is_symlink() and os.readlink(path) == target:
