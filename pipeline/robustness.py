@@ -358,14 +358,16 @@ def run_study(results: str | Path, *, draws: int = 200, seed: int | None = None,
         runs_mode = runs
         exp, runs = load_runs(results)
         if "finished" in runs.columns and not runs.finished.all():
-            print(f"twmr robustness: note: {int((~runs.finished).sum())} run(s) did not finish all "
-                  f"generations; their best-so-far gains are evaluated", file=sys.stderr)
+            print(f"twmr robustness: note: {int((~runs.finished).sum())} run(s) did not "
+                  "finish all generations; their best-so-far gains are evaluated",
+                  file=sys.stderr)
         if stress:
             exp = apply_stress(exp, stress)
         seed = exp.fitness.draw_seed + 1 if seed is None else seed
         if exp.fitness.robust != "none" and seed == exp.fitness.draw_seed:
-            print(f"twmr robustness: note: seed {seed} is the GA's fitness.draw_seed: the first "
-                  f"{exp.fitness.draws} draws are the ones the gains were tuned on", file=sys.stderr)
+            print(f"twmr robustness: note: seed {seed} is the GA's fitness.draw_seed: the "
+                  f"first {exp.fitness.draws} draws are the ones the gains were tuned on",
+                  file=sys.stderr)
         out_path = Path(out) if out else Path(results) / OUT_FILE
         t0 = time.perf_counter()
         table = study(exp, runs, draws, seed, n_jobs=n_jobs, backend=backend,

@@ -23,9 +23,9 @@ from twmr_core.params import DEFAULT_GAINS, GENE_NAMES
 from .backends import check_execution
 from .config import Experiment
 from .errors import UserError
+from .lock import experiment_lock
 from .parallel import BatchEvaluator
 from .resources import LOG_BYTES_PER_SAMPLE, check_memory
-from .lock import experiment_lock
 from .storage import provenance, remove_stale_temporaries
 from .study.algorithms import get_algorithm
 from .study.objective import ExperimentFitness, fitness_scenarios, nominal_scenarios
@@ -33,14 +33,21 @@ from .study.state import RunState
 from .tables import (
     ALL_GENES,
     EVALUATIONS_COLUMNS,
-    METRICS_COLUMNS,
     GA_COLUMNS,
     GENERATIONS_COLUMNS,
+    METRICS_COLUMNS,
     TABLES,
     TUNE_TABLES,
     run_id,
 )
-from .tableset import MANIFEST, TableSetError, TableWriter, remove_old_snapshots, table_meta, validate
+from .tableset import (
+    MANIFEST,
+    TableSetError,
+    TableWriter,
+    remove_old_snapshots,
+    table_meta,
+    validate,
+)
 
 # --------------------------------------------------------------------------------------------
 # The batch

@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
+from test_tune import TINY, _assert_tables_equal, _read, _tune
 
 from pipeline import cli
 from pipeline.errors import UserError
@@ -25,39 +26,6 @@ from pipeline.tables import TABLES
 from pipeline.tableset import TableSetError, TableWriter, read_manifest, validate
 
 ROOT = Path(__file__).resolve().parent.parent
-
-TINY = """
-name = "tiny"
-controllers = ["afsmc", "smc"]
-seeds = [1, 2]
-[[scenarios]]
-trajectory = "line"
-q0 = [2.0, 1.0, 1.5707963267948966]
-T = 0.3
-[ga]
-population = 4
-generations = 2
-"""
-
-
-def _tune(config, out, *extra):
-    return cli.main(["tune", "--config", str(config), "--out", str(out), "--no-progress",
-                     *extra])
-
-
-def _read(folder):
-    return {t: pd.read_parquet(Path(folder) / f"{t}.parquet") for t in TABLES}
-
-
-def _stable(tables):
-    return {t: (df.drop(columns=["wall_s"]) if t == "runs" else df)
-            for t, df in tables.items()}
-
-
-def _assert_same(a, b):
-    for t in TABLES:
-        pd.testing.assert_frame_equal(_stable(a)[t], _stable(b)[t], check_exact=True)
-
 
 def _one_line(err: str) -> str:
     lines = [x for x in err.strip().splitlines() if x.strip()]
@@ -72,7 +40,7 @@ def tiny(tmp_path_factory):
     cfg = d / "tiny.toml"
     cfg.write_text(TINY)
     assert _tune(cfg, d / "results", "--n-jobs", "1") == 0
-    return cfg, d / "results" / "tiny", _read(d / "results" / "tiny")
+    return cfg, d / "results" / "tiny", _read(d / "results")
 
 
 def _copy(tiny, tmp_path):
@@ -218,12 +186,15 @@ def test_a_writer_killed_at_any_step_leaves_the_old_set_or_the_new_one(tmp_path,
     total = n[0]
     assert total > 20
     outcomes = set()
+    fsync = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: None)  # durability is not what is tested here
     for k in range(1, total + 1):
         case = tmp_path / f"k{k}"
         w = TableWriter(case, TABLES)
         w.commit("a", _frames("a", 3), {"config": None})
         w.commit("b", _frames("b", 2), {"config": None})
         with monkeypatch.context() as m:
+            m.setattr(os, "fsync", fsync)
             _count_steps(m, kill_at=k)
             with pytest.raises(Kill):
                 w.commit("c", _frames("c", 1), {"config": None})
@@ -275,7 +246,7 @@ def test_a_tune_killed_mid_commit_keeps_a_consistent_set(tiny, tmp_path):
     assert r.returncode == 9, r.stderr
     assert _check_consistent(out / "tiny", {("afsmc-s1",)}) == ("afsmc-s1",)
     assert _tune(cfg, out, "--resume", "--n-jobs", "1") == 0
-    _assert_same(ref, _read(out / "tiny"))
+    _assert_tables_equal(ref, _read(out))
 
 
 # --------------------------------------------------------------------------------------------
@@ -334,7 +305,7 @@ def test_resume_rebuilds_a_damaged_set_from_the_checkpoints(tiny, tmp_path, caps
     assert _tune(cfg, folder.parent, "--resume", "--n-jobs", "1") == 0
     assert "rebuilt from the checkpoints" in capsys.readouterr().err
     validate(folder, TABLES)
-    _assert_same(tiny[2], _read(folder))
+    _assert_tables_equal(tiny[2], _read(folder.parent))
 
 
 def test_resume_without_checkpoints_says_it_starts_afresh(tmp_path, capsys):
@@ -484,7 +455,7 @@ def test_dask_worker_processes_give_the_threading_tables(tiny, tmp_path):
                                   host="127.0.0.1", dashboard_address=None) as cluster:
         assert _tune(cfg, tmp_path, "--n-jobs", "2", "--backend", "dask", "--scheduler",
                      cluster.scheduler_address) == 0
-    _assert_same(ref, _read(tmp_path / "tiny"))
+    _assert_tables_equal(ref, _read(tmp_path))
 
 
 def _free_port() -> int:
@@ -527,4 +498,4 @@ def test_dask_scheduler_and_workers_started_from_the_command_line(tiny, tmp_path
                 p.wait(timeout=30)
             except subprocess.TimeoutExpired:
                 p.kill()
-    _assert_same(ref, _read(tmp_path / "tiny"))
+    _assert_tables_equal(ref, _read(tmp_path))

@@ -15,9 +15,13 @@ four thesis scenarios, T = 5 s), with a progress bar, and writes under OUT/<expe
                         columns of `twmr simulate`) with run_id, controller, scenario
   checkpoints/          one pickle per run, rewritten after every generation
 
-Each table's schema metadata (key "twmr", JSON) holds the fully defaulted config, its hash, the
-operator settings, the project version, the git commit and the package versions. Files are
-written atomically. At the end a summary prints the best fitness per controller (median and best
+Each table is a Parquet dataset folder, one part per run (pandas.read_parquet reads it whole);
+manifest.json lists every part with its rows and sha256. The set is committed after each run by
+one atomic rename, so a reader sees all the tables of the same runs, never a mix (README,
+"Reliability"). Each part's schema metadata (key "twmr", JSON) holds the fully defaulted config,
+its hash, the operator settings, the project version, the git commit and the package versions.
+One process at a time may write OUT/<experiment>/: another one is refused, naming it (--wait:
+wait for it). A damaged table set is refused; --resume rebuilds it from the checkpoints. At the end a summary prints the best fitness per controller (median and best
 over the seeds), the fitness of the thesis's own gains on the same scenarios, and the best gains.
 
 Identical config and seed give identical results for any --n-jobs and backend. After an
