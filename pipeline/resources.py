@@ -44,5 +44,6 @@ def check_memory(need: float, what: str, hint: str) -> None:
     """
     have = available_memory()
     if have is not None and need > have:
-        raise UserError(f"{what} needs about {need / GIB:,.3g} GiB of memory, more than the "
+        gib = f"{need / GIB:,.0f}" if need > 100 * GIB else f"{need / GIB:.3g}"
+        raise UserError(f"{what} needs about {gib} GiB of memory, more than the "
                         f"{have / GIB:.3g} GiB available: {hint}")

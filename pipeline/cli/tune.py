@@ -21,8 +21,9 @@ one atomic rename, so a reader sees all the tables of the same runs, never a mix
 "Reliability"). Each part's schema metadata (key "twmr", JSON) holds the fully defaulted config,
 its hash, the operator settings, the project version, the git commit and the package versions.
 One process at a time may write OUT/<experiment>/: another one is refused, naming it (--wait:
-wait for it). A damaged table set is refused; --resume rebuilds it from the checkpoints. At the end a summary prints the best fitness per controller (median and best
-over the seeds), the fitness of the thesis's own gains on the same scenarios, and the best gains.
+wait for it). A damaged table set is refused; --resume rebuilds it from the checkpoints. At the
+end a summary prints the best fitness per controller (median and best over the seeds), the
+fitness of the thesis's own gains on the same scenarios, and the best gains.
 
 Identical config and seed give identical results for any --n-jobs and backend. After an
 interruption (Ctrl-C, a killed job), --resume continues from the checkpoints and ends with exactly
