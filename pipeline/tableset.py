@@ -92,7 +92,20 @@ class TableWriter:
     def commit(self, run_id: str, frames: dict, meta: dict) -> Path:
         """Add (or replace) the run ``run_id``: ``frames`` is {table: DataFrame of its rows},
         ``meta`` the provenance stored in each new part and in the manifest. Returns the new
-        snapshot folder."""
+        snapshot folder.
+
+        Raises
+        ------
+        OSError — naming the experiment folder (not a snapshot's inner file) and the run; the
+            current set is then unchanged
+        """
+        try:
+            return self._commit(run_id, frames, meta)
+        except OSError as exc:
+            raise OSError(exc.errno, f"{self.folder}: cannot commit the tables of {run_id}: "
+                          f"{exc.strerror or exc}") from None
+
+    def _commit(self, run_id: str, frames: dict, meta: dict) -> Path:
         snaps = self.folder / SNAPSHOTS
         snaps.mkdir(parents=True, exist_ok=True)
         number = max([_snapshot_number(p) for p in snaps.iterdir()] + [0]) + 1

@@ -130,7 +130,7 @@ def _assemble(parts: list) -> dict:
     return {name: pd.concat([p[name] for p in parts], ignore_index=True) for name in TABLES}
 
 
-def check_memory_of(exp: Experiment) -> None:
+def check_run_memory(exp: Experiment) -> None:
     """Refuse an experiment whose run would not fit in memory, before allocating anything.
 
     A run keeps every evaluation (population x (generations + 1) gene rows: in its state, its
@@ -220,7 +220,7 @@ def tune_experiment(exp: Experiment, out: str | Path = "results", *, n_jobs: int
     if stop_after is not None and stop_after < 0:
         raise UserError(f"--stop-after must be >= 0, got {stop_after}")
 
-    check_memory_of(exp)
+    check_run_memory(exp)
     t0 = time.perf_counter()
     out_dir = Path(out) / exp.name
     with experiment_lock(out_dir, "tune", wait=wait):

@@ -499,3 +499,21 @@ def test_dask_scheduler_and_workers_started_from_the_command_line(tiny, tmp_path
             except subprocess.TimeoutExpired:
                 p.kill()
     _assert_tables_equal(ref, _read(tmp_path))
+
+
+def test_a_full_disk_during_a_commit_names_the_folder_and_keeps_the_set(tiny, tmp_path,
+                                                                        capsys, monkeypatch):
+    cfg, folder = _copy(tiny, tmp_path)
+    before = _read(folder.parent)
+
+    def full(table, where, **kw):
+        raise OSError(28, "No space left on device", str(where))
+
+    monkeypatch.setattr(pq, "write_table", full)
+    with pytest.raises(SystemExit):
+        _tune(cfg, folder.parent, "--resume", "--n-jobs", "1")
+    line = _one_line(capsys.readouterr().err)
+    assert f"{folder}: cannot commit the tables of afsmc-s1: No space left on device" in line
+    assert ".snapshots" not in line and ".tmp" not in line
+    monkeypatch.undo()
+    _assert_tables_equal(before, _read(folder.parent))
