@@ -116,10 +116,23 @@ def atomic_path(path: str | os.PathLike):
             os.fsync(fh.fileno())
         os.replace(tmp, path)
         _fsync_dir(path.parent)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise _renamed(exc, tmp, path) from None
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+def _renamed(exc: OSError, tmp: str, path: Path) -> OSError:
+    """``exc`` with the temporary file's name replaced by the user's ``path`` (the name a
+    full disk or a missing permission should be reported under)."""
+    text = (exc.strerror or str(exc)).replace(str(tmp), str(path))
+    if exc.errno is None:
+        return OSError(f"{path}: {text}" if str(path) not in text else text)
+    return OSError(exc.errno, text, str(path))
 
 
 def write_table(df: pd.DataFrame, path: str | os.PathLike, meta: dict) -> Path:
@@ -139,7 +152,22 @@ def write_table(df: pd.DataFrame, path: str | os.PathLike, meta: dict) -> Path:
     return Path(path)
 
 
+def schema_file(path: str | os.PathLike) -> Path | None:
+    """The Parquet file whose schema describes table ``path``: the file itself, or of a dataset
+    folder (a table of :mod:`pipeline.tableset`) its last part, the run committed last (None
+    for an empty folder)."""
+    path = Path(path)
+    if not path.is_dir():
+        return path
+    parts = sorted(p for p in path.glob("*.parquet") if not p.name.startswith((".", "_")))
+    return parts[-1] if parts else None
+
+
 def read_meta(path: str | os.PathLike) -> dict:
-    """The ``twmr`` metadata block of a Parquet file written by :func:`write_table`."""
+    """The ``twmr`` metadata block of a table written by :func:`write_table` (a file, or a
+    dataset folder: see :func:`schema_file`)."""
+    path = schema_file(path)
+    if path is None:
+        return {}
     md = pq.read_schema(path).metadata or {}
     return json.loads(md[META_KEY]) if META_KEY in md else {}

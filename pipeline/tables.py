@@ -304,9 +304,11 @@ def describe(path) -> pd.DataFrame:
 
     Parameters
     ----------
-    path : a .parquet file
+    path : a .parquet file or a table folder of :mod:`pipeline.tableset`
     """
-    schema = pq.read_schema(path)
+    from .storage import schema_file
+
+    schema = pq.read_schema(schema_file(path))
     rows = []
     for f in schema:
         md = f.metadata or {}

@@ -15,10 +15,15 @@ four thesis scenarios, T = 5 s), with a progress bar, and writes under OUT/<expe
                         columns of `twmr simulate`) with run_id, controller, scenario
   checkpoints/          one pickle per run, rewritten after every generation
 
-Each table's schema metadata (key "twmr", JSON) holds the fully defaulted config, its hash, the
-operator settings, the project version, the git commit and the package versions. Files are
-written atomically. At the end a summary prints the best fitness per controller (median and best
-over the seeds), the fitness of the thesis's own gains on the same scenarios, and the best gains.
+Each table is a Parquet dataset folder, one part per run (pandas.read_parquet reads it whole);
+manifest.json lists every part with its rows and sha256. The set is committed after each run by
+one atomic rename, so a reader sees all the tables of the same runs, never a mix (README,
+"Reliability"). Each part's schema metadata (key "twmr", JSON) holds the fully defaulted config,
+its hash, the operator settings, the project version, the git commit and the package versions.
+One process at a time may write OUT/<experiment>/: another one is refused, naming it (--wait:
+wait for it). A damaged table set is refused; --resume rebuilds it from the checkpoints. At the
+end a summary prints the best fitness per controller (median and best over the seeds), the
+fitness of the thesis's own gains on the same scenarios, and the best gains.
 
 Identical config and seed give identical results for any --n-jobs and backend. After an
 interruption (Ctrl-C, a killed job), --resume continues from the checkpoints and ends with exactly
@@ -31,6 +36,8 @@ examples:
 """
 
 from __future__ import annotations
+
+import sys
 
 from ..backends import BACKENDS
 from ..study.algorithms import ALGORITHMS
@@ -62,6 +69,9 @@ def add_arguments(p):
     p.add_argument("--force", action="store_true",
                    help="replace results that another configuration of this experiment wrote "
                         "in --out (refused by default)")
+    p.add_argument("--wait", action="store_true",
+                   help="when another twmr process is writing OUT/<experiment>/, wait for it "
+                        "to end (default: fail at once, naming it)")
     p.add_argument("--stop-after", type=int, default=None, metavar="GEN",
                    help="stop each run after generation GEN, as an interruption would "
                         "(for testing --resume)")
@@ -81,10 +91,16 @@ def run(args) -> int:
         overrides["ga"] = {**exp.to_dict()["ga"], "algorithm": args.algorithm}
     if overrides:
         exp = exp.with_overrides(**overrides)
-    result = tune_experiment(exp, args.out, n_jobs=args.n_jobs, backend=args.backend,
-                             scheduler=args.scheduler, resume=args.resume,
-                             stop_after=args.stop_after, progress=not args.no_progress,
-                             force=args.force)
+    try:
+        result = tune_experiment(exp, args.out, n_jobs=args.n_jobs, backend=args.backend,
+                                 scheduler=args.scheduler, resume=args.resume,
+                                 stop_after=args.stop_after, progress=not args.no_progress,
+                                 force=args.force, wait=args.wait)
+    except KeyboardInterrupt:
+        print(f"twmr tune: every run is checkpointed after each generation: the same command "
+              f"with --resume continues where this one stopped (in {args.out}/{exp.name}/)",
+              file=sys.stderr)
+        raise
     print(summary(result))
     print(tables_line(result))
     return 0
