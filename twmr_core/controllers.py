@@ -243,3 +243,15 @@ def anti_windup(mode, limited, integ, integ_old, u, u_eff, e, ki, dt, bc, recip)
         return integ_old if limited and (u - u_eff) * e > 0.0 else integ
     corr = dt * (u_eff - u) * bc if recip else dt * (u_eff - u) / bc
     return integ + corr if limited and ki != 0.0 else integ
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def command_limit(c, prev, step, c_max):
+    """A velocity command after the command limits: its change from ``prev`` (the previous
+    limited command) clipped to +-``step`` (rate limit x dt), then its magnitude to ``c_max``
+    (inf: that limit off). A non-finite command is passed through unchanged, so that the
+    divergence test still sees it. Same unit as ``c`` (m/s or rad/s).
+    """
+    if not math.isfinite(c):
+        return c
+    return min(max(min(max(c, prev - step), prev + step), -c_max), c_max)

@@ -27,7 +27,11 @@ C_ALPHA, C_GAMMA1, C_GAMMA2, C_DELTA, C_NFILT, C_DEN_EPS = 0, 1, 2, 3, 4, 5
 C_AW_MODE, C_AW_TT, C_PENALTY, C_MAX_STATE = 6, 7, 8, 9
 C_SMC_K1, C_SMC_K2 = 10, 11
 C_BETA0 = 12  # 14 entries: beta-hat(0) of sigma*_1 rules 1..7, then of sigma*_2
-N_COPT = 26
+# Velocity-command limits: |v_c| <= v_max, |omega_c| <= omega_max, |dv_c/dt| <= a_max,
+# |domega_c/dt| <= alpha_max; +inf in the array = off (0 in ControllerOptions).
+C_CMD_VMAX, C_CMD_WMAX, C_CMD_AMAX, C_CMD_ALMAX = 26, 27, 28, 29
+N_COPT = 30
+COMMAND_LIMITS = ("cmd_v_max", "cmd_omega_max", "cmd_a_max", "cmd_alpha_max")
 
 # Controller codes.
 SMC, AFSMC, KANAYAMA = 0, 1, 2
@@ -167,6 +171,13 @@ class ControllerOptions:
     max_state : float — a run whose |x|, |y|, |v|, |omega|, |v_c| or |omega_c| exceeds this (in
         SI units) is diverged
     membership : ndarray, shape (2, 7, 3) — Table 4.1 triangles (a, b, c) for sigma*_1, sigma*_2
+    cmd_v_max : float — limit on |v_c| [m/s] (0: off)
+    cmd_omega_max : float — limit on |omega_c| [rad/s] (0: off)
+    cmd_a_max : float — limit on the rate of change of v_c [m/s^2] (0: off)
+    cmd_alpha_max : float — limit on the rate of change of omega_c [rad/s^2] (0: off)
+
+    The command limits (docs/real_robot.md §3 derives them from Table 3.1) act after the
+    kinematic law, before the NPID; only the reference kernel has them.
 
     The arrays are read-only copies, and they take part in ``==`` and ``hash`` like the scalars.
     """
@@ -185,12 +196,17 @@ class ControllerOptions:
     smc_k2: float = 0.0
     beta0: np.ndarray = field(default_factory=lambda: np.zeros((2, 7)))
     membership: np.ndarray = field(default_factory=lambda: TABLE_4_1.copy())
+    cmd_v_max: float = 0.0
+    cmd_omega_max: float = 0.0
+    cmd_a_max: float = 0.0
+    cmd_alpha_max: float = 0.0
 
     def __post_init__(self):
         _check_finite(self, ("alpha", "gamma1", "gamma2", "delta", "n_filter", "den_eps",
-                             "aw_tt", "penalty", "max_state", "smc_k1", "smc_k2"),
+                             "aw_tt", "penalty", "max_state", "smc_k1", "smc_k2")
+                      + COMMAND_LIMITS,
                       positive=("delta", "n_filter", "den_eps", "aw_tt", "penalty", "max_state"),
-                      nonneg=("gamma1", "gamma2"))
+                      nonneg=("gamma1", "gamma2") + COMMAND_LIMITS)
         if self.anti_windup not in ANTI_WINDUP:
             raise ValueError(f"ControllerOptions.anti_windup must be one of {sorted(ANTI_WINDUP)},"
                              f" got {self.anti_windup!r}")
@@ -241,12 +257,25 @@ class ControllerOptions:
         a[C_PENALTY], a[C_MAX_STATE] = self.penalty, self.max_state
         a[C_SMC_K1], a[C_SMC_K2] = self.smc_k1, self.smc_k2
         a[C_BETA0:C_BETA0 + 14] = self.beta0.ravel()
+        for slot, name in zip((C_CMD_VMAX, C_CMD_WMAX, C_CMD_AMAX, C_CMD_ALMAX),
+                              COMMAND_LIMITS, strict=True):
+            a[slot] = getattr(self, name) or math.inf
         return a
 
+    @property
+    def has_command_limits(self) -> bool:
+        """True when any velocity-command limit is on (the reference kernel then runs)."""
+        return any(getattr(self, name) > 0 for name in COMMAND_LIMITS)
+
     def as_dict(self) -> dict:
+        """Every option; a command limit only when it is on, so that a config without limits
+        keeps the canonical form (and hash) it had before the limits existed."""
         d = asdict(self)
         d["membership"] = np.asarray(self.membership).tolist()
         d["beta0"] = np.asarray(self.beta0).tolist()
+        for name in COMMAND_LIMITS:
+            if not d[name]:
+                del d[name]
         return d
 
 

@@ -18,6 +18,7 @@ from ..controllers import (
     accel_from_torque,
     afsmc_law,
     anti_windup,
+    command_limit,
     fuzzy_weights,
     kanayama,
     npid_exponent,
@@ -37,6 +38,10 @@ from ..params import (
     C_AW_MODE,
     C_AW_TT,
     C_BETA0,
+    C_CMD_ALMAX,
+    C_CMD_AMAX,
+    C_CMD_VMAX,
+    C_CMD_WMAX,
     C_DELTA,
     C_DEN_EPS,
     C_GAMMA1,
@@ -127,6 +132,12 @@ def _run(ctrl, g, copt, mf, nom, pl, q0, dt, n, ref, dist, noise, log, scratch, 
         beta[0, j] = copt[C_BETA0 + j]
         beta[1, j] = copt[C_BETA0 + 7 + j]
     smc_k1, smc_k2 = copt[C_SMC_K1], copt[C_SMC_K2]
+    cv_max, cw_max = copt[C_CMD_VMAX], copt[C_CMD_WMAX]
+    dv_max, dw_max = copt[C_CMD_AMAX] * dt, copt[C_CMD_ALMAX] * dt
+    cmd_lim = not (math.isinf(cv_max) and math.isinf(cw_max) and math.isinf(dv_max)
+                   and math.isinf(dw_max))
+    vc_lim = 0.0
+    wc_lim = 0.0
     phi1 = np.zeros(7)
     phi2 = np.zeros(7)
 
@@ -195,6 +206,11 @@ def _run(ctrl, g, copt, mf, nom, pl, q0, dt, n, ref, dist, noise, log, scratch, 
             else:  # SMC, exponential reaching law (Appendix A4), K = 0 by default
                 v_c = reaching_law(v_eq, k1g, math.exp(alpha * abs(ss1)), ss1, smc_k1)
                 w_c = reaching_law(w_eq, k2g, math.exp(alpha * abs(ss2)), ss2, smc_k2)
+        if cmd_lim:  # 2b. command limits; the rate from the measured speeds at k = 0
+            v_c = command_limit(v_c, vm if k == 0 else vc_lim, dv_max, cv_max)
+            w_c = command_limit(w_c, wm if k == 0 else wc_lim, dw_max, cw_max)
+            vc_lim = v_c
+            wc_lim = w_c
 
         # 3. NPID on the velocity errors, filtered derivative N s / (s + N)
         ev = v_c - vm
