@@ -35,6 +35,7 @@ from twmr_core.disturbances import (
     DISTURBANCE_KINDS,
     DisturbanceSpec,
 )
+from twmr_core.metrics import METRIC_NAMES
 from twmr_core.params import CONTROLLERS, GENE_NAMES, ControllerOptions, RobotParams
 from twmr_core.references import TRAJECTORIES
 from twmr_core.scenario import THESIS_SCENARIOS, Scenario
@@ -70,7 +71,14 @@ def default_bounds(controller: str) -> dict:
 # Metrics the GA may minimise (each is a cost: smaller is better).
 FITNESS_METRICS = ("itae", "iae", "ise", "rms_e_x", "rms_e_y", "rms_e_theta", "rms_e_pos",
                    "peak_e_pos", "final_e_pos", "effort", "chattering")
-ROBUST_MODES = ("none", "mean", "worst")
+# Metrics an objective or a constraint may name: every SPEC §8 metric but the flag and the count
+# of samples (divergence is always a constraint of its own).
+OBJECTIVE_METRICS = tuple(m for m in METRIC_NAMES if m not in ("diverged", "n_samples"))
+ROBUST_MODES = ("none", "mean", "worst", "quantile")
+# A constraint: "metric <= bound" or "metric >= bound", the bound a number or a plant symbol.
+CONSTRAINT_RE = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(<=|>=)\s*(\S+)\s*$")
+CONSTRAINT_SYMBOLS = ("tau_max",)
+CHOICE_RULES = ("knee", "first")
 CROSSOVERS = ("sbx", "blend")
 MUTATIONS = ("polynomial", "gaussian")
 SELECTIONS = ("tournament",)
@@ -169,9 +177,14 @@ class FitnessSettings:
     """``[fitness]``: what the GA minimises.
 
     fitness = sum_s weights[s] * metric(scenario s), with a diverged run counted as the
-    controller's penalty. With ``robust = 'mean'`` or ``'worst'`` the sum is taken on each of
-    ``draws`` fixed perturbed plants (``[uncertainty]``, drawn once from ``draw_seed``) and
-    then averaged or maximised over the draws.
+    controller's penalty. With ``robust = 'mean'``, ``'worst'`` or ``'quantile'`` the sum is
+    taken on each of ``draws`` fixed perturbed plants (``[uncertainty]``, drawn once from
+    ``draw_seed``: the same K plants for every individual) and then averaged, maximised or
+    taken at the ``quantile`` q over the draws.
+
+    ``objectives`` (empty: ``(metric,)``) lists the metrics minimised together, each aggregated
+    as above; ``constraints`` are ``"metric <= bound"`` texts (bound a number or ``tau_max``,
+    the plant's torque limit), handled by Deb's rules (:mod:`pipeline.study.constraints`).
     """
 
     metric: str = "itae"
@@ -179,11 +192,44 @@ class FitnessSettings:
     robust: str = "none"
     draws: int = 10
     draw_seed: int = 0
+    objectives: tuple = ()
+    constraints: tuple = ()
+    quantile: float = 0.5
+
+    @property
+    def objective_names(self) -> tuple:
+        """The metrics minimised, in order (column 0 is the fitness)."""
+        return self.objectives or (self.metric,)
 
     def as_dict(self) -> dict:
+        """The canonical form; the issue-9 keys only when they differ from their defaults, so
+        that every earlier config keeps its hash."""
         d = asdict(self)
         d["weights"] = list(self.weights)
+        for k, dflt in (("objectives", ()), ("constraints", ()), ("quantile", 0.5)):
+            if d[k] == dflt:
+                del d[k]
+            elif isinstance(d[k], tuple):
+                d[k] = list(d[k])
         return d
+
+
+@dataclass(frozen=True)
+class NSGA2Settings:
+    """``[nsga2]``: the NSGA-II run's own settings.
+
+    ref_point : tuple of float or None — the hypervolume reference point, one value per
+        objective in the objectives' units; None: fixed from generation 0 (1.1 x its worst
+        non-diverged objective), recorded in the tables' metadata
+    choose : {'knee', 'first'} — which front member is the run's chosen gain set
+    """
+
+    ref_point: tuple | None = None
+    choose: str = "knee"
+
+    def as_dict(self) -> dict:
+        return {"ref_point": None if self.ref_point is None else list(self.ref_point),
+                "choose": self.choose}
 
 
 @dataclass(frozen=True)
@@ -242,6 +288,9 @@ class Experiment:
     options : ControllerOptions
     bounds : tuple of (controller, ((gene, lo, hi), ...)) — for all three controllers
     ga, fitness, disturbance, noise, uncertainty : the sections
+    validation : tuple of ScenarioSpec — held-out scenarios (``[[validation]]``), never in the
+        fitness; each run's chosen gains are evaluated on them after tuning
+    nsga2 : NSGA2Settings
     source : str — where it came from (for messages; not part of the config)
     """
 
@@ -259,13 +308,17 @@ class Experiment:
     disturbance: DisturbanceSpec
     noise: NoiseSpec
     uncertainty: UncertaintySpec
+    validation: tuple = ()
+    nsga2: NSGA2Settings = NSGA2Settings()
     source: str = field(default="<dict>", compare=False)
 
     # -- canonical form -------------------------------------------------------------------
 
     def to_dict(self) -> dict:
-        """The canonical, fully defaulted config (plain JSON types; TOML-shaped)."""
-        return {
+        """The canonical, fully defaulted config (plain JSON types; TOML-shaped); the
+        ``validation`` and ``nsga2`` tables only when given, so earlier configs keep their
+        hash."""
+        d = {
             "name": self.name,
             "description": self.description,
             "controllers": list(self.controllers),
@@ -280,6 +333,11 @@ class Experiment:
             "noise": self.noise.as_dict(),
             "uncertainty": self.uncertainty.as_dict(),
         }
+        if self.validation:
+            d["validation"] = [s.as_dict() for s in self.validation]
+        if self.nsga2 != NSGA2Settings():
+            d["nsga2"] = self.nsga2.as_dict()
+        return d
 
     def config_hash(self, exclude: tuple = ()) -> str:
         """12 hex digits of the sha256 of the canonical JSON (top-level keys in ``exclude``
@@ -375,7 +433,7 @@ class _V:
 
 
 _TOP = ("name", "description", "controllers", "seeds", "scenarios", "robot", "controller",
-        "bounds", "ga", "fitness", "disturbance", "noise", "uncertainty")
+        "bounds", "ga", "fitness", "disturbance", "noise", "uncertainty", "validation", "nsga2")
 _ROBOT_FIELDS = tuple(f.name for f in fields(RobotParams))
 _OPTION_FIELDS = tuple(f.name for f in fields(ControllerOptions))
 
@@ -427,14 +485,15 @@ def _options(v: _V, d: dict) -> ControllerOptions:
         v.fail(str(exc).replace("ControllerOptions.", "controller."))
 
 
-def _scenarios(v: _V, raw) -> tuple:
-    if raw is None:
+def _scenarios(v: _V, raw, section: str = "scenarios") -> tuple:
+    if raw is None and section == "scenarios":
         raw = [{"trajectory": s.trajectory, "q0": list(s.q0)} for s in THESIS_SCENARIOS]
     if not isinstance(raw, list) or not raw:
-        v.fail(f"scenarios must be a non-empty list of tables ([[scenarios]]), got {raw!r}")
+        hint = "; leave the key out for none" if section == "validation" else ""
+        v.fail(f"{section} must be a non-empty list of tables ([[{section}]]), got {raw!r}{hint}")
     out, names = [], set()
     for i, s in enumerate(raw):
-        key = f"scenarios[{i}]"
+        key = f"{section}[{i}]"
         s = v.table(s, key, ("trajectory", "q0", "T", "dt", "name"))
         if "trajectory" not in s:
             v.fail(f"{key}.trajectory is missing (one of {', '.join(TRAJECTORIES)})")
@@ -505,18 +564,61 @@ def _ga(v: _V, raw) -> GASettings:
     )
 
 
+def _constraint(v: _V, text, key: str) -> str:
+    """A constraint text, checked: syntax, a known metric, a number or a known symbol."""
+    m = CONSTRAINT_RE.match(text) if isinstance(text, str) else None
+    if m is None:
+        v.fail(f"{key} must read 'metric <= bound' or 'metric >= bound', got {text!r}")
+    metric, _, rhs = m.groups()
+    if metric not in OBJECTIVE_METRICS:
+        v.fail(f"{key}: unknown constraint metric {metric!r}; choose one of "
+               f"{', '.join(OBJECTIVE_METRICS)}")
+    if rhs not in CONSTRAINT_SYMBOLS:
+        try:
+            if not math.isfinite(float(rhs)):
+                raise ValueError
+        except ValueError:
+            v.fail(f"{key}: the bound {rhs!r} is neither a finite number nor one of "
+                   f"{', '.join(CONSTRAINT_SYMBOLS)}")
+    return text.strip()
+
+
 def _fitness(v: _V, raw, n_scen: int) -> FitnessSettings:
-    d = v.table(raw, "fitness", ("metric", "weights", "robust", "draws", "draw_seed"))
+    d = v.table(raw, "fitness", ("metric", "weights", "robust", "draws", "draw_seed",
+                                 "objectives", "constraints", "quantile"))
     metric = v.string(d.get("metric", "itae"), "fitness.metric", FITNESS_METRICS)
     weights = v.vector(d.get("weights", [1.0] * n_scen), "fitness.weights", n_scen, lo=0.0)
     if not any(w > 0 for w in weights):
         v.fail("fitness.weights must have at least one weight > 0")
+    objectives = d.get("objectives", [])
+    if not isinstance(objectives, list):
+        v.fail(f"fitness.objectives must be a list of metric names, got {objectives!r}")
+    objectives = tuple(v.string(o, f"fitness.objectives[{i}]", OBJECTIVE_METRICS)
+                       for i, o in enumerate(objectives))
+    _unique(v, list(objectives), "fitness.objectives")
+    constraints = d.get("constraints", [])
+    if not isinstance(constraints, list):
+        v.fail(f"fitness.constraints must be a list of 'metric <= bound' texts, "
+               f"got {constraints!r}")
     return FitnessSettings(
         metric=metric, weights=weights,
         robust=v.string(d.get("robust", "none"), "fitness.robust", ROBUST_MODES),
         draws=v.integer(d.get("draws", 10), "fitness.draws", lo=1),
         draw_seed=v.integer(d.get("draw_seed", 0), "fitness.draw_seed", lo=0),
+        objectives=objectives,
+        constraints=tuple(_constraint(v, c, f"fitness.constraints[{i}]")
+                          for i, c in enumerate(constraints)),
+        quantile=v.number(d.get("quantile", 0.5), "fitness.quantile", lo=0.0, hi=1.0),
     )
+
+
+def _nsga2(v: _V, raw, n_obj: int) -> NSGA2Settings:
+    d = v.table(raw, "nsga2", ("ref_point", "choose"))
+    ref = d.get("ref_point")
+    if ref is not None:
+        ref = v.vector(ref, "nsga2.ref_point", n_obj)
+    return NSGA2Settings(ref_point=ref,
+                         choose=v.string(d.get("choose", "knee"), "nsga2.choose", CHOICE_RULES))
 
 
 def _disturbance(v: _V, raw) -> DisturbanceSpec:
@@ -595,15 +697,23 @@ def experiment_from_dict(d: dict, source: str = "<dict>") -> Experiment:
     nominal = _robot(v, robot.get("nominal"), "robot.nominal", RobotParams())
     plant = _robot(v, robot.get("plant"), "robot.plant", nominal)
 
+    fitness = _fitness(v, d.get("fitness"), len(scenarios))
+    validation = () if "validation" not in d else _scenarios(v, d["validation"], "validation")
+    ga = _ga(v, d.get("ga"))
+    if len(fitness.objective_names) > 1 and ga.algorithm != "nsga2":
+        v.fail(f"fitness.objectives lists {len(fitness.objective_names)} metrics; a "
+               f"multi-objective run needs ga.algorithm = \"nsga2\", got {ga.algorithm!r}")
     return Experiment(
         name=name, description=description, controllers=controllers, seeds=seeds,
         scenarios=scenarios, nominal=nominal, plant=plant, options=_options(v, d.get("controller")),
-        bounds=_bounds(v, d.get("bounds")), ga=_ga(v, d.get("ga")),
-        fitness=_fitness(v, d.get("fitness"), len(scenarios)),
+        bounds=_bounds(v, d.get("bounds")), ga=ga,
+        fitness=fitness,
         disturbance=_disturbance(v, d.get("disturbance")),
         noise=NoiseSpec(v.vector(v.table(d.get("noise"), "noise", ("std",)).get(
             "std", [0.0] * 5), "noise.std", 5, lo=0.0)),
         uncertainty=_uncertainty(v, d.get("uncertainty")),
+        validation=validation,
+        nsga2=_nsga2(v, d.get("nsga2"), len(fitness.objective_names)),
         source=source,
     )
 

@@ -23,7 +23,8 @@ from .config import ConfigError, Experiment, experiment_from_dict, parse_toml
 from .errors import UserError
 from .lock import experiment_lock
 from .storage import provenance, write_table
-from .study.objective import aggregate, base_scenarios, fitness_scenarios
+from .study.constraints import deb_key
+from .study.objective import aggregate, base_scenarios, fitness_scenarios, violation
 from .tables import DRAW_FIELDS, ROBUSTNESS_COLUMNS, TABLES, run_id, with_dtypes
 from .tableset import read_manifest, read_tables, table_meta
 from .uncertainty import draw_plants, scenarios_for_draw
@@ -129,9 +130,13 @@ def actuator(plant, saturated: bool):
     return plant.replace(saturation=False, motor=False)
 
 
-def nominal_fitness(exp: Experiment, controller: str, genes: np.ndarray) -> np.ndarray:
-    """The GA's fitness of each gene row on the experiment's own fitness scenarios."""
+def nominal_fitness(exp: Experiment, controller: str, genes: np.ndarray,
+                    with_violation: bool = False):
+    """The GA's fitness of each gene row on the experiment's own fitness scenarios (n,), and
+    with ``with_violation`` also its constraint violation (n,) (0 without constraints)."""
     met = evaluate_batch(controller, genes, fitness_scenarios(exp), exp.nominal, exp.options)
+    if with_violation:
+        return aggregate(exp, met), violation(exp, met)
     return aggregate(exp, met)
 
 
@@ -241,8 +246,8 @@ def study(exp: Experiment, runs: pd.DataFrame, draws: int, seed: int, n_jobs: in
     for c in ctrl_order:
         sub = runs[runs.controller == c]
         g = np.ascontiguousarray(sub[list(GENE_NAMES[c])].to_numpy(float))
-        fit = nominal_fitness(exp, c, g)
-        best = int(np.argmin(fit))
+        fit, viol = nominal_fitness(exp, c, g, with_violation=True)
+        best = min(range(len(fit)), key=lambda j: deb_key(fit[j], viol[j]))  # Deb's rules
         keep = [best] if only_best else list(range(len(sub)))
         genes[c] = g[keep]
         for j in keep:

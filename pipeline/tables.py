@@ -66,8 +66,8 @@ COMMANDED_TORQUES = ("tau_r_cmd", "tau_l_cmd")
 RUNS_COLUMNS = (("run_id", "experiment", "controller", "seed", "config_hash", "algorithm")
                 + GA_COLUMNS + ("best_fitness",) + ALL_GENES
                 + ("n_evaluations", "generations_done", "wall_s", "finished"))
-GENERATIONS_COLUMNS = ("run_id", "controller") + LOG_FIELDS
-EVALUATIONS_COLUMNS = ("run_id", "gen") + ALL_GENES + ("fitness", "diverged")
+GENERATIONS_COLUMNS = ("run_id", "controller") + LOG_FIELDS + ("hypervolume",)
+EVALUATIONS_COLUMNS = ("run_id", "gen") + ALL_GENES + ("fitness", "diverged", "violation")
 METRICS_COLUMNS = ("run_id", "controller", "seed", "scenario", "scenario_label", "trajectory",
                    "q0_x", "q0_y", "q0_theta", "T", "dt") + METRIC_NAMES
 TRAJECTORY_LOG_COLUMNS = PUBLIC_COLUMNS + COMMANDED_TORQUES
@@ -78,6 +78,31 @@ TUNE_TABLES = {"runs": RUNS_COLUMNS, "generations": GENERATIONS_COLUMNS,
                "evaluations": EVALUATIONS_COLUMNS, "metrics": METRICS_COLUMNS,
                "trajectories": TRAJECTORY_COLUMNS}
 TABLES = tuple(TUNE_TABLES)
+
+# pareto.parquet (NSGA-II runs): the final population with its rank, objectives (obj_<metric>),
+# violation and crowding; validation.parquet (experiments with [[validation]]): the metrics of
+# each run's chosen gains on the held-out scenarios.
+OBJECTIVE_PREFIX = "obj_"
+PARETO_FIXED = ("run_id", "controller", "rank")
+PARETO_TAIL = ("violation", "feasible", "crowding")
+VALIDATION_COLUMNS = METRICS_COLUMNS + ("success",)
+
+
+def pareto_columns(objectives) -> tuple:
+    """The columns of pareto.parquet for the objective metrics ``objectives``."""
+    return (PARETO_FIXED + tuple(OBJECTIVE_PREFIX + m for m in objectives) + PARETO_TAIL
+            + ALL_GENES)
+
+
+def experiment_tables(nsga2: bool, objectives, validation: bool) -> dict:
+    """{table: columns} of a tune: :data:`TUNE_TABLES`, plus pareto (an NSGA-II run) and
+    validation (held-out scenarios), each only when the experiment has it."""
+    out = dict(TUNE_TABLES)
+    if nsga2:
+        out["pareto"] = pareto_columns(objectives)
+    if validation:
+        out["validation"] = VALIDATION_COLUMNS
+    return out
 
 # robustness.parquet: the draw's plant (m [kg], I [kg m^2], d [m], r [m], L [m], disturbance
 # scale [-]) and the metrics of one run on one scenario of one draw under one condition.
@@ -248,6 +273,17 @@ _OTHER = {
     "L": ("m", "float64", "the draw's half track width"),
     "disturbance_scale": ("-", "float64", "the draw's scale of the disturbance torques"),
     "success": ("", "bool", "True if final_e_pos < the success tolerance and not diverged"),
+    "violation": ("-", "float64", "total constraint violation (Deb): relative excess summed over "
+                                  "the constraints, fitness scenarios and draws, plus 1e6 per "
+                                  "diverged scenario when the experiment has constraints; 0 = "
+                                  "feasible"),
+    "hypervolume": ("-", "float64", "NSGA-II: hypervolume of the feasible archive against the "
+                                    "fixed reference point of the metadata (ref_points); NaN "
+                                    "for other algorithms"),
+    "rank": ("-", "int64", "non-domination rank under constraint-domination (0 = first front)"),
+    "feasible": ("", "bool", "True if the violation is 0"),
+    "crowding": ("-", "float64", "NSGA-II crowding distance within the individual's front "
+                                 "(inf at a front's ends)"),
 }
 
 
@@ -259,6 +295,10 @@ def _registry() -> dict:
         dtype = "bool" if m == "diverged" else "int64" if m in _COUNT_METRICS else "float64"
         unit = "" if dtype == "bool" else METRIC_UNITS[m]
         reg[m] = Column(unit, dtype, _METRICS[m])
+        if m not in ("diverged", "n_samples"):
+            reg[OBJECTIVE_PREFIX + m] = Column(
+                unit, "float64", f"objective: {m} aggregated over the fitness scenarios and "
+                                 "draws as [fitness] says (weights, robust)")
     for c in LOG_COLUMNS:
         if c.startswith("beta"):
             i, j = c[4], c[6]

@@ -26,9 +26,15 @@ from .errors import UserError
 from .lock import experiment_lock
 from .parallel import BatchEvaluator
 from .resources import LOG_BYTES_PER_SAMPLE, check_memory
+from .robustness import SUCCESS_TOL
 from .storage import provenance, remove_stale_temporaries
 from .study.algorithms import get_algorithm
-from .study.objective import ExperimentFitness, fitness_scenarios, nominal_scenarios
+from .study.objective import (
+    ExperimentFitness,
+    fitness_scenarios,
+    nominal_scenarios,
+    validation_scenarios,
+)
 from .study.state import RunState
 from .tables import (
     ALL_GENES,
@@ -38,7 +44,7 @@ from .tables import (
     METRICS_COLUMNS,
     TABLES,
     TRAJECTORY_LOG_COLUMNS,
-    TUNE_TABLES,
+    experiment_tables,
     run_id,
     scenario_label,
     with_dtypes,
@@ -58,8 +64,9 @@ from .tableset import (
 
 
 def run_key(exp: Experiment) -> str:
-    """Hash of everything one run depends on (not the list of seeds or controllers)."""
-    return exp.config_hash(exclude=("seeds", "controllers", "description"))
+    """Hash of everything one run depends on (not the list of seeds or controllers, nor the
+    held-out validation scenarios, which never reach the fitness)."""
+    return exp.config_hash(exclude=("seeds", "controllers", "description", "validation"))
 
 
 @dataclass
@@ -81,24 +88,10 @@ def _gene_row(controller: str, genes) -> dict:
     return row
 
 
-def _run_tables(exp: Experiment, rid: str, res: RunState, scenarios: list) -> dict:
-    """The rows one run contributes to each table."""
-    ga = exp.ga.as_dict()
-    run = {"run_id": rid, "experiment": exp.name, "controller": res.controller,
-           "seed": res.seed, "config_hash": exp.config_hash(), "algorithm": res.algorithm,
-           **{k: ga[k] for k in GA_COLUMNS}, "best_fitness": res.best_fitness,
-           **_gene_row(res.controller, res.best_genes), "n_evaluations": res.n_evaluations,
-           "generations_done": res.gen, "wall_s": res.wall_s, "finished": res.finished}
-    gens = pd.DataFrame(list(res.logbook))
-    gens.insert(0, "controller", res.controller)
-    gens.insert(0, "run_id", rid)
-    gen, genes, fit, div = res.evaluations()
-    names = GENE_NAMES[res.controller]
-    ev = pd.DataFrame({"run_id": rid, "gen": gen.astype(np.int64)})
-    for g in ALL_GENES:
-        ev[g] = genes[:, names.index(g)] if g in names else np.nan
-    ev["fitness"], ev["diverged"] = fit, div.astype(bool)
-
+def _metric_rows(exp: Experiment, rid: str, res: RunState, scenarios: list,
+                 trajectories: bool) -> tuple:
+    """The metrics rows (and, with ``trajectories``, the logged time series) of the run's
+    chosen gains on ``scenarios``, each simulated by the reference kernel."""
     met_rows, trajs = [], []
     for sc in scenarios:
         sim = simulate(res.controller, res.best_genes, sc, nominal=exp.nominal,
@@ -109,26 +102,66 @@ def _run_tables(exp: Experiment, rid: str, res: RunState, scenarios: list) -> di
                          "trajectory": str(sc.trajectory),
                          "q0_x": sc.q0[0], "q0_y": sc.q0[1], "q0_theta": sc.q0[2],
                          "T": sc.T, "dt": sc.dt, **sim.metrics})
-        tr = sim.to_pandas(TRAJECTORY_LOG_COLUMNS)
-        tr.insert(0, "scenario_label", label)
-        tr.insert(0, "scenario", sc.name)
-        tr.insert(0, "controller", res.controller)
-        tr.insert(0, "run_id", rid)
-        trajs.append(tr)
-    return {"runs": pd.DataFrame([run]), "generations": gens[list(GENERATIONS_COLUMNS)],
-            "evaluations": ev[list(EVALUATIONS_COLUMNS)], "metrics": pd.DataFrame(met_rows),
-            "trajectories": pd.concat(trajs, ignore_index=True)}
+        if trajectories:
+            tr = sim.to_pandas(TRAJECTORY_LOG_COLUMNS)
+            tr.insert(0, "scenario_label", label)
+            tr.insert(0, "scenario", sc.name)
+            tr.insert(0, "controller", res.controller)
+            tr.insert(0, "run_id", rid)
+            trajs.append(tr)
+    return pd.DataFrame(met_rows), trajs
 
 
-def _typed(frames: dict) -> dict:
+def _run_tables(exp: Experiment, rid: str, res: RunState, scenarios: list,
+                held_out: list) -> dict:
+    """The rows one run contributes to each table (``held_out``: the validation scenarios)."""
+    ga = exp.ga.as_dict()
+    run = {"run_id": rid, "experiment": exp.name, "controller": res.controller,
+           "seed": res.seed, "config_hash": exp.config_hash(), "algorithm": res.algorithm,
+           **{k: ga[k] for k in GA_COLUMNS}, "best_fitness": res.best_fitness,
+           **_gene_row(res.controller, res.best_genes), "n_evaluations": res.n_evaluations,
+           "generations_done": res.gen, "wall_s": res.wall_s, "finished": res.finished}
+    gens = pd.DataFrame(list(res.logbook))
+    if "hypervolume" not in gens.columns:
+        gens["hypervolume"] = np.nan
+    gens.insert(0, "controller", res.controller)
+    gens.insert(0, "run_id", rid)
+    gen, genes, fit, div = res.evaluations()
+    names = GENE_NAMES[res.controller]
+    ev = pd.DataFrame({"run_id": rid, "gen": gen.astype(np.int64)})
+    for g in ALL_GENES:
+        ev[g] = genes[:, names.index(g)] if g in names else np.nan
+    ev["fitness"] = fit if fit.ndim == 1 else fit[:, 0]
+    ev["diverged"], ev["violation"] = div.astype(bool), res.violations()
+
+    metrics, trajs = _metric_rows(exp, rid, res, scenarios, trajectories=True)
+    out = {"runs": pd.DataFrame([run]), "generations": gens[list(GENERATIONS_COLUMNS)],
+           "evaluations": ev[list(EVALUATIONS_COLUMNS)], "metrics": metrics,
+           "trajectories": pd.concat(trajs, ignore_index=True)}
+    if res.algorithm == "nsga2":
+        from .study.algorithms.nsga2 import pareto_table
+
+        pareto = pareto_table(res, exp.fitness.objective_names, GENE_NAMES[res.controller], rid)
+        for g in ALL_GENES:
+            if g not in pareto.columns:
+                pareto[g] = np.nan
+        out["pareto"] = pareto
+    if held_out:
+        val, _ = _metric_rows(exp, rid, res, held_out, trajectories=False)
+        val["success"] = (val["final_e_pos"] < SUCCESS_TOL) & ~val["diverged"].astype(bool)
+        out["validation"] = val
+    return out
+
+
+def _typed(frames: dict, tables: dict) -> dict:
     """One run's tables in their columns' order and the registry's dtypes (:mod:`pipeline.tables`),
     so that every run's part of a table has one schema."""
-    return {name: with_dtypes(frames[name][list(cols)]) for name, cols in TUNE_TABLES.items()}
+    return {name: with_dtypes(frames[name][list(cols)]) for name, cols in tables.items()}
 
 
-def _assemble(parts: list) -> dict:
+def _assemble(parts: list, names) -> dict:
     """The tables of several runs, concatenated in run order."""
-    return {name: pd.concat([p[name] for p in parts], ignore_index=True) for name in TABLES}
+    return {name: pd.concat([p[name] for p in parts], ignore_index=True) for name in names}
 
 
 def check_run_memory(exp: Experiment) -> None:
@@ -185,8 +218,8 @@ def reference_fitness(exp: Experiment, controller: str, evaluator) -> tuple[floa
     start of DEFAULT_GAINS) on the experiment's fitness scenarios, and whether some scenario
     diverged."""
     genes = np.asarray(DEFAULT_GAINS[controller], dtype=float)[None, :]
-    fit, div = ExperimentFitness(exp, evaluator)(genes)
-    return float(fit[0]), bool(div[0])
+    ev = ExperimentFitness(exp, evaluator).evaluate(genes)
+    return float(ev.fitness[0]), bool(ev.diverged[0])
 
 
 def tune_experiment(exp: Experiment, out: str | Path = "results", *, n_jobs: int = 2,
@@ -252,12 +285,16 @@ def _tune_runs(exp: Experiment, out_dir: Path, algorithm, t0: float, *, n_jobs, 
     key = run_key(exp)
     packed = pack_scenarios(fitness_scenarios(exp), exp.nominal)
     table_scenarios = nominal_scenarios(exp)
+    held_out = validation_scenarios(exp)
     result = TuneResult(exp, out_dir)
-    writer = TableWriter(out_dir, TABLES)
+    tables = experiment_tables(exp.ga.algorithm == "nsga2", exp.fitness.objective_names,
+                               bool(held_out))
+    writer = TableWriter(out_dir, tuple(tables))
     parts = []
     meta = provenance(exp.to_dict(), experiment=exp.name, config_hash=exp.config_hash(),
                       run_key=key, operators=exp.ga.as_dict(),
                       execution={"n_jobs": n_jobs, "backend": backend})
+    ref_points = {}  # NSGA-II: each run's fixed hypervolume reference point
     lines = progress and not sys.stderr.isatty()
     for controller in exp.controllers:
         with BatchEvaluator(controller, packed, exp.nominal, exp.options, n_jobs=n_jobs,
@@ -276,14 +313,19 @@ def _tune_runs(exp: Experiment, out_dir: Path, algorithm, t0: float, *, n_jobs, 
                                  checkpoint=out_dir / "checkpoints" / f"{rid}.pkl",
                                  resume=resume, stop_after=stop_after, progress=bar)
                 result.runs[rid] = res
-                parts.append(_typed(_run_tables(exp, rid, res, table_scenarios)))
+                parts.append(_typed(_run_tables(exp, rid, res, table_scenarios, held_out),
+                                    tables))
                 result.wall_s = time.perf_counter() - t0
+                if "ref_point" in res.algo_state:
+                    ref_points[rid] = list(res.algo_state["ref_point"])
                 writer.commit(rid, parts[-1], {**meta,
                                                "reference_fitness": result.reference_fitness,
-                                               "batch_wall_s": result.wall_s})
+                                               "batch_wall_s": result.wall_s,
+                                               **({"ref_points": ref_points}
+                                                  if ref_points else {})})
                 if lines:
                     print(_finished_line(rid, res, t_run), file=sys.stderr, flush=True)
-    result.tables = _assemble(parts)
+    result.tables = _assemble(parts, tables)
     return result
 
 

@@ -78,10 +78,11 @@ def test_experiment_fitness_is_the_evaluation_of_its_evaluator():
         seen.append(np.asarray(genes).shape)
         return m
 
-    fit, div = ExperimentFitness(exp, evaluator)(np.zeros((2, 11)))
+    fit, div, viol = ExperimentFitness(exp, evaluator)(np.zeros((2, 11)))
     assert seen == [(2, 11)]
     np.testing.assert_array_equal(fit, aggregate(exp, m))
     assert div.tolist() == [False, True]
+    assert viol.tolist() == [0.0, 0.0]  # no constraints: feasible, diverged or not
 
 
 def test_fitness_scenarios_fixed_and_shaped():

@@ -13,10 +13,15 @@ draws); this module turns it into numbers:
 - :class:`ExperimentFitness`: genes -> (fitness, diverged), the callable every algorithm of
   :mod:`pipeline.study.algorithms` is given.
 
-Today the objective is the single weighted metric of ``[fitness]`` with no constraints, so the
-objective vector has one column and the violation is 0 for every individual. Constraints on
-metrics and further objectives add columns to :func:`objectives` and terms to
-:func:`violation`; the callers already carry both.
+The objective vector has one column per ``fitness.objectives`` metric (default: the single
+``fitness.metric``), each aggregated by :func:`aggregate`. The violation is 0 for every
+individual without ``fitness.constraints``; with them it is Deb's total violation
+(:func:`pipeline.study.constraints.total_violation`: the relative excess over every constraint,
+scenario and draw, plus a large weight per diverged scenario).
+
+Common random numbers: the K perturbed plants of a robust fitness are drawn once per
+experiment from ``fitness.draw_seed``, so every individual of every generation and every seed
+meets the same K plants, whatever the batch split, backend or resume.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ from twmr_core.metrics import M_DIVERGED, METRIC_NAMES
 
 from ..config import Experiment
 from ..uncertainty import draw_scenarios
+from .constraints import parse_constraint, total_violation
 
 # --------------------------------------------------------------------------------------------
 # Scenario sets
@@ -48,9 +54,21 @@ def nominal_scenarios(exp: Experiment) -> list:
     ``numpy.random.default_rng(fitness.draw_seed)``, scenario by scenario in order, so they are
     the same for every individual, generation and seed.
     """
-    rng = np.random.default_rng(exp.fitness.draw_seed)
+    return _with_signals(exp, exp.scenarios, np.random.default_rng(exp.fitness.draw_seed))
+
+
+def validation_scenarios(exp: Experiment) -> list:
+    """The held-out ``[[validation]]`` scenarios on the configured plant with the configured
+    disturbance and noise (random signals from ``default_rng(fitness.draw_seed + 1)``, so they
+    differ from the tuning scenarios'). Never part of :func:`fitness_scenarios`."""
+    return _with_signals(exp, exp.validation, np.random.default_rng(exp.fitness.draw_seed + 1))
+
+
+def _with_signals(exp: Experiment, specs, rng) -> list:
+    """``specs`` built on the plant with the disturbance and noise drawn from ``rng``, scenario
+    by scenario in order."""
     out = []
-    for s in exp.scenarios:
+    for s in specs:
         dist = make_disturbance(exp.disturbance, s.n, s.dt, rng)
         noise = measurement_noise(s.n, rng, exp.noise.std) if exp.noise.active else None
         out.append(s.build(plant=exp.plant, disturbance=dist, noise=noise))
@@ -110,29 +128,44 @@ def _check_shape(exp: Experiment, metrics) -> np.ndarray:
     return metrics
 
 
-def aggregate(exp: Experiment, metrics) -> np.ndarray:
-    """Fitness of each individual from the metrics of :func:`fitness_scenarios`.
+def aggregate(exp: Experiment, metrics, metric: str | None = None) -> np.ndarray:
+    """One objective of each individual from the metrics of :func:`fitness_scenarios`.
 
     Parameters
     ----------
     exp : Experiment
     metrics : ndarray, shape (n_ind, n_fitness_scenarios, N_METRICS) — evaluate_batch output
+    metric : str, optional — a SPEC §8 metric (default ``fitness.metric``)
 
     Returns
     -------
-    ndarray, shape (n_ind,) — weighted sum over the base scenarios of the fitness metric (a
-    diverged or non-finite run counts as ``controller.penalty``), then the mean or the worst
-    over the draws when ``robust`` is 'mean' or 'worst'.
+    ndarray, shape (n_ind,) — weighted sum over the base scenarios of the metric (a diverged
+    or non-finite run counts as ``controller.penalty``), then the mean, the worst or the
+    ``quantile`` over the draws when ``robust`` is 'mean', 'worst' or 'quantile'.
     """
     metrics = _check_shape(exp, metrics)
-    val = metrics[..., METRIC_NAMES.index(exp.fitness.metric)]
+    val = metrics[..., METRIC_NAMES.index(metric or exp.fitness.metric)]
     bad = (metrics[..., M_DIVERGED] != 0) | ~np.isfinite(val)
     val = np.where(bad, exp.options.penalty, val)
     per_draw = (val.reshape(val.shape[0], n_draws(exp), len(exp.scenarios))
                 @ np.asarray(exp.fitness.weights))
     if exp.fitness.robust == "worst":
         return per_draw.max(axis=1)
+    if exp.fitness.robust == "quantile":
+        return np.quantile(per_draw, exp.fitness.quantile, axis=1)
     return per_draw.mean(axis=1)
+
+
+def objectives(exp: Experiment, metrics) -> np.ndarray:
+    """Every objective of each individual, shape (n_ind, len(fitness.objective_names)): column
+    j is :func:`aggregate` of ``fitness.objective_names[j]``."""
+    return np.stack([aggregate(exp, metrics, m) for m in exp.fitness.objective_names], axis=1)
+
+
+def constraints(exp: Experiment) -> list:
+    """The experiment's constraints as :class:`pipeline.study.constraints.Constraint`, the
+    symbol ``tau_max`` read from the plant [N m]."""
+    return [parse_constraint(c, {"tau_max": exp.plant.tau_max}) for c in exp.fitness.constraints]
 
 
 def diverged(metrics) -> np.ndarray:
@@ -141,15 +174,18 @@ def diverged(metrics) -> np.ndarray:
 
 
 def violation(exp: Experiment, metrics) -> np.ndarray:
-    """Total constraint violation of each individual, shape (n_ind,): the experiment declares
-    no constraints yet, so every individual is feasible (0)."""
-    return np.zeros(_check_shape(exp, metrics).shape[0])
+    """Total constraint violation of each individual, shape (n_ind,) [-]: 0 for every one
+    without ``fitness.constraints``; else :func:`pipeline.study.constraints.total_violation`
+    over every fitness scenario and draw (divergence included)."""
+    metrics = _check_shape(exp, metrics)
+    if not exp.fitness.constraints:
+        return np.zeros(metrics.shape[0])
+    return total_violation(metrics, constraints(exp))
 
 
 def evaluate(exp: Experiment, metrics) -> Evaluation:
     """The :class:`Evaluation` of a batch from its metrics on :func:`fitness_scenarios`."""
-    return Evaluation(aggregate(exp, metrics)[:, None], diverged(metrics),
-                      violation(exp, metrics))
+    return Evaluation(objectives(exp, metrics), diverged(metrics), violation(exp, metrics))
 
 
 class ExperimentFitness:
@@ -161,8 +197,9 @@ class ExperimentFitness:
     evaluator : callable — genes (n, n_genes) -> metrics (n, n_fitness_scenarios, N_METRICS),
         e.g. a :class:`pipeline.parallel.BatchEvaluator` on :func:`fitness_scenarios`
 
-    Calling it returns (fitness (n,), diverged (n,) bool: any scenario diverged), the contract
-    of :mod:`pipeline.study.algorithms`; :meth:`evaluate` gives the whole :class:`Evaluation`.
+    Calling it returns (objectives, diverged (n,) bool: any scenario diverged, violation (n,)),
+    the contract of :mod:`pipeline.study.algorithms`: objectives of shape (n,) with one
+    objective, (n, n_obj) with several; :meth:`evaluate` gives the whole :class:`Evaluation`.
     """
 
     def __init__(self, exp: Experiment, evaluator):
@@ -173,4 +210,5 @@ class ExperimentFitness:
 
     def __call__(self, genes) -> tuple:
         ev = self.evaluate(genes)
-        return ev.fitness, ev.diverged
+        obj = ev.fitness if ev.objectives.shape[1] == 1 else ev.objectives
+        return obj, ev.diverged, ev.violation

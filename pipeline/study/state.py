@@ -21,17 +21,43 @@ from deap import base, creator, tools
 
 from ..storage import atomic_path
 from ..tables import LOG_FIELDS
+from .constraints import ConstrainedFitness
 
 if not hasattr(creator, "TwmrFitnessMin"):
     creator.create("TwmrFitnessMin", base.Fitness, weights=(-1.0,))
 if not hasattr(creator, "TwmrIndividual"):
     creator.create("TwmrIndividual", list, fitness=creator.TwmrFitnessMin)
 Individual = creator.TwmrIndividual
+MAX_OBJECTIVES = 6
+
+
+def constrained_individual(n_obj: int):
+    """The DEAP individual class of ``n_obj`` minimised objectives under Deb's rules
+    (:class:`pipeline.study.constraints.ConstrainedFitness`); made once per process under a
+    fixed name, so that checkpoints unpickle anywhere."""
+    if not 1 <= n_obj <= MAX_OBJECTIVES:
+        raise ValueError(f"1 to {MAX_OBJECTIVES} objectives are supported, got {n_obj}")
+    fit, ind = f"TwmrConstrainedFitness{n_obj}", f"TwmrConstrainedIndividual{n_obj}"
+    if not hasattr(creator, fit):
+        creator.create(fit, ConstrainedFitness, weights=(-1.0,) * n_obj)
+        creator.create(ind, list, fitness=getattr(creator, fit))
+    return getattr(creator, ind)
+
+
+for _n in range(1, MAX_OBJECTIVES + 1):  # at import, for unpickling in any process
+    constrained_individual(_n)
+
+
+def individual_class(n_obj: int, constrained: bool):
+    """:data:`Individual` for the thesis's one unconstrained objective (its checkpoints and
+    bits stay), else :func:`constrained_individual`."""
+    return Individual if n_obj == 1 and not constrained else constrained_individual(n_obj)
 
 CHECKPOINT_VERSION = 1
 
-__all__ = ["CHECKPOINT_VERSION", "LOG_FIELDS", "Individual", "RunState", "evaluate_individuals",
-           "load_checkpoint", "new_logbook", "record_generation", "save_checkpoint"]
+__all__ = ["CHECKPOINT_VERSION", "LOG_FIELDS", "Individual", "RunState", "constrained_individual",
+           "evaluate_individuals", "individual_class", "load_checkpoint", "new_logbook",
+           "record_generation", "save_checkpoint"]
 
 
 def new_logbook() -> tools.Logbook:
@@ -42,38 +68,45 @@ def new_logbook() -> tools.Logbook:
 
 
 def evaluate_individuals(fitness, individuals) -> tuple:
-    """Evaluate ``individuals`` as one batch and set each one's fitness and ``diverged`` flag.
+    """Evaluate ``individuals`` as one batch and set each one's fitness, violation (on a
+    constrained individual) and ``diverged`` flag.
 
     Parameters
     ----------
-    fitness : callable — genes (n, n_genes) -> (fitness (n,), diverged (n,) bool)
-    individuals : list of Individual
+    fitness : callable — genes (n, n_genes) -> (objectives (n,) or (n, n_obj), diverged (n,)
+        bool[, violation (n,) >= 0]); without a violation every individual is feasible
+    individuals : list of individuals
 
     Returns
     -------
-    genes (n, n_genes), fitness (n,), diverged (n,) — the entries of one generation in
-    ``RunState.eval_*``
+    genes (n, n_genes), objectives (n,) or (n, n_obj) as returned, diverged (n,), violation
+    (n,) — the entries of one generation in ``RunState.eval_*``
     """
     genes = np.array(individuals, dtype=float).reshape(len(individuals), -1)
     if genes.shape[0] == 0:
-        return genes, np.zeros(0), np.zeros(0, dtype=bool)
-    fit, div = fitness(genes)
-    fit, div = np.asarray(fit, dtype=float), np.asarray(div, dtype=bool)
-    for ind, f, d in zip(individuals, fit, div, strict=True):
-        ind.fitness.values = (float(f),)
+        return genes, np.zeros(0), np.zeros(0, dtype=bool), np.zeros(0)
+    out = fitness(genes)
+    fit, div = np.asarray(out[0], dtype=float), np.asarray(out[1], dtype=bool)
+    viol = np.asarray(out[2], dtype=float) if len(out) > 2 else np.zeros(len(fit))
+    rows = fit.reshape(len(fit), -1)
+    for ind, f, d, c in zip(individuals, rows, div, viol, strict=True):
+        ind.fitness.values = tuple(float(x) for x in f)
+        if isinstance(ind.fitness, ConstrainedFitness):
+            ind.fitness.violation = float(c)
         ind.diverged = bool(d)
-    return genes, fit, div
+    return genes, fit, div, viol
 
 
-def record_generation(logbook, gen: int, nevals: int, population, hof) -> None:
-    """Append generation ``gen``'s record (:data:`LOG_FIELDS`) to ``logbook``: the fitness
-    statistics of ``population``, the best-ever fitness, and n_penalized, the number of its
-    individuals whose ``diverged`` flag is set."""
+def record_generation(logbook, gen: int, nevals: int, population, hof, **extra) -> None:
+    """Append generation ``gen``'s record (:data:`LOG_FIELDS`) to ``logbook``: the statistics
+    of the first objective over ``population``, the best-ever (chosen) one, n_penalized, the
+    number of its individuals whose ``diverged`` flag is set, and ``extra`` fields (NSGA-II's
+    hypervolume)."""
     f = np.array([ind.fitness.values[0] for ind in population])
     n_div = sum(bool(ind.diverged) for ind in population)
     logbook.record(gen=gen, nevals=nevals, min=float(f.min()), median=float(np.median(f)),
                    mean=float(f.mean()), std=float(f.std()), max=float(f.max()),
-                   best=float(hof[0].fitness.values[0]), n_penalized=int(n_div))
+                   best=float(hof[0].fitness.values[0]), n_penalized=int(n_div), **extra)
 
 
 @dataclass
@@ -94,6 +127,8 @@ class RunState:
     wall_s : float — wall time of the run so far [s] (summed over resumed sessions)
     finished : bool — all generations done
     algo_state : dict — algorithm-specific state for the checkpoint (default empty)
+    eval_violation : list of (n,) arrays, one per generation — the total constraint violation
+        of every evaluated individual (0: feasible; empty in a checkpoint made before it)
     algorithm : str — the name in :data:`pipeline.study.algorithms.ALGORITHMS` that made it
     """
 
@@ -114,6 +149,7 @@ class RunState:
     finished: bool
     algo_state: dict = field(default_factory=dict)
     algorithm: str = "ga"
+    eval_violation: list = field(default_factory=list)
 
     @property
     def best_genes(self) -> np.ndarray:
@@ -139,6 +175,21 @@ class RunState:
                                                                   strict=True)])
         return (gen, np.concatenate(self.eval_genes), np.concatenate(self.eval_fitness),
                 np.concatenate(self.eval_diverged))
+
+    def violations(self) -> np.ndarray:
+        """The violation of every evaluation (N,), in the order of :meth:`evaluations`; 0
+        where the run recorded none."""
+        if len(self.eval_violation) != len(self.eval_fitness):
+            return np.zeros(self.n_evaluations)
+        return np.concatenate(self.eval_violation)
+
+    def append_generation(self, gen: int, genes, fit, div, viol) -> None:
+        """Record one generation's evaluations (the outputs of :func:`evaluate_individuals`)."""
+        self.eval_gen.append(gen)
+        self.eval_genes.append(genes)
+        self.eval_fitness.append(fit)
+        self.eval_diverged.append(div)
+        self.eval_violation.append(viol)
 
     def to_state(self) -> dict:
         d = dict(self.__dict__)

@@ -35,6 +35,7 @@ def _lazy(module: str):
 
 ALGORITHMS: dict = {
     "ga": _lazy("ga"),  # the thesis's genetic algorithm (SPEC §9), the default
+    "nsga2": _lazy("nsga2"),  # NSGA-II with Deb's constraint-domination (issue 9)
 }
 
 

@@ -11,7 +11,6 @@ the hall of fame, the logbook, every evaluation so far and both RNG states.
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 from deap import tools
@@ -20,11 +19,13 @@ from ...config import Experiment
 from ..state import (
     RunState,
     evaluate_individuals,
+    individual_class,
     load_checkpoint,
     new_logbook,
     record_generation,
     save_checkpoint,
 )
+from .checkpoint import Snapshot, resume_state
 from .operators import build_toolbox, seed_rngs
 
 NAME = "ga"
@@ -40,7 +41,8 @@ def run(exp: Experiment, controller: str, seed: int, fitness, *, run_key: str = 
     exp : Experiment — its ``ga`` settings and ``bounds`` are used
     controller : str
     seed : int — seeds both generators (:func:`.operators.seed_rngs`)
-    fitness : callable — genes (n, n_genes) -> (fitness (n,), diverged (n,) bool), e.g.
+    fitness : callable — genes (n, n_genes) -> (fitness (n,), diverged (n,) bool[, violation
+        (n,)]), e.g.
         :class:`pipeline.study.objective.ExperimentFitness`; called once per generation with
         every changed individual
     run_key : str — identifies the config; a checkpoint made with another key is refused
@@ -55,45 +57,30 @@ def run(exp: Experiment, controller: str, seed: int, fitness, *, run_key: str = 
     """
     ga = exp.ga
     py_rng, np_rng = seed_rngs(seed)
-    tb = build_toolbox(ga, exp.bounds_array(controller), py_rng, np_rng)
-    t_start = time.perf_counter()
-
-    state = None
-    if resume and checkpoint is not None and Path(checkpoint).exists():
-        state = load_checkpoint(checkpoint)
-        if (state.controller, state.seed, state.run_key) != (controller, seed, run_key):
-            raise ValueError(f"{checkpoint}: the checkpoint belongs to another run or config "
-                             f"({state.controller}, seed {state.seed}, config {state.run_key}); "
-                             f"run without --resume to start again")
-        py_rng.setstate(state.py_state)
-        np_rng.bit_generator.state = state.np_state
-        if progress is not None:
-            progress.update(state.gen)
-        if state.finished:
-            return state
-
-    def snapshot(res: RunState):
-        res.py_state, res.np_state = py_rng.getstate(), np_rng.bit_generator.state
-        res.wall_s = wall0 + (time.perf_counter() - t_start)
-        if checkpoint is not None:
-            save_checkpoint(res, checkpoint)
+    # Deb's rules in the tournament and the hall of fame when the experiment has constraints
+    individual = individual_class(1, bool(getattr(exp.fitness, "constraints", ())))
+    tb = build_toolbox(ga, exp.bounds_array(controller), py_rng, np_rng, individual)
+    state = resume_state(checkpoint, resume, load_checkpoint, (controller, seed, run_key),
+                         lambda st: (st.controller, st.seed, st.run_key), py_rng, np_rng,
+                         progress)
+    if state is not None and state.finished:
+        return state
+    snapshot = Snapshot(checkpoint, save_checkpoint, py_rng, np_rng,
+                        0.0 if state is None else state.wall_s)
 
     if state is None:
-        wall0 = 0.0
         pop = tb.population(ga.population)
-        genes, fit, div = evaluate_individuals(fitness, pop)
+        genes, fit, div, viol = evaluate_individuals(fitness, pop)
         hof = tools.HallOfFame(max(1, ga.elite))
         hof.update(pop)
         logbook = new_logbook()
         record_generation(logbook, 0, len(pop), pop, hof)
         state = RunState(controller, seed, run_key, 0, pop, hof, logbook, [0], [genes], [fit],
-                         [div], (), {}, 0.0, False, algorithm=NAME)
+                         [div], (), {}, 0.0, False, algorithm=NAME, eval_violation=[viol])
         state.finished = ga.generations == 0
         snapshot(state)
         if progress is not None:
             progress.set_postfix_str(f"best {state.best_fitness:.4g}")
-    else:
-        wall0 = state.wall_s
 
     while state.gen < ga.generations:
         if stop_after is not None and state.gen >= stop_after:
@@ -102,14 +89,11 @@ def run(exp: Experiment, controller: str, seed: int, fitness, *, run_key: str = 
         elite = [tb.clone(ind) for ind in state.hof[: ga.elite]]
         offspring = tb.vary(tb.select(state.population, len(state.population) - len(elite)))
         invalid = [ind for ind in offspring if not ind.fitness.valid]
-        genes, fit, div = evaluate_individuals(fitness, invalid)
+        genes, fit, div, viol = evaluate_individuals(fitness, invalid)
         state.population = elite + offspring
         state.hof.update(offspring)
         record_generation(state.logbook, gen, len(invalid), state.population, state.hof)
-        state.eval_gen.append(gen)
-        state.eval_genes.append(genes)
-        state.eval_fitness.append(fit)
-        state.eval_diverged.append(div)
+        state.append_generation(gen, genes, fit, div, viol)
         state.gen = gen
         state.finished = gen >= ga.generations
         snapshot(state)

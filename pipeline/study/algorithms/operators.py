@@ -115,10 +115,11 @@ def var_and(population, toolbox, cx_prob: float, mut_prob: float, rng: random.Ra
     return off
 
 
-def init_population(n: int, low, up, rng: np.random.Generator) -> list:
-    """``n`` individuals uniform in [low, up] (one ``rng.uniform`` call, row-major)."""
+def init_population(n: int, low, up, rng: np.random.Generator, individual=Individual) -> list:
+    """``n`` individuals of class ``individual`` uniform in [low, up] (one ``rng.uniform``
+    call, row-major)."""
     x = rng.uniform(np.asarray(low, float), np.asarray(up, float), size=(n, len(low)))
-    return [Individual(row) for row in x.tolist()]
+    return [individual(row) for row in x.tolist()]
 
 
 def seed_rngs(seed: int) -> tuple:
@@ -130,7 +131,7 @@ def seed_rngs(seed: int) -> tuple:
 
 
 def build_toolbox(ga: GASettings, bounds, py_rng: random.Random,
-                  np_rng: np.random.Generator) -> base.Toolbox:
+                  np_rng: np.random.Generator, individual=Individual) -> base.Toolbox:
     """The GA's toolbox: ``population(n)``, ``mate``, ``mutate``, ``select``, ``clone`` and
     ``vary(population)``, every random choice drawn from ``py_rng`` / ``np_rng``.
 
@@ -140,11 +141,14 @@ def build_toolbox(ga: GASettings, bounds, py_rng: random.Random,
     bounds : ndarray, shape (n_genes, 2) — lo, hi of each gene
     py_rng : random.Random — drives selection, crossover and mutation
     np_rng : numpy.random.Generator — draws the initial population
+    individual : the DEAP individual class of the population (:func:`pipeline.study.state.
+        individual_class`)
     """
     bounds = np.asarray(bounds, dtype=float)
     low, up = bounds[:, 0].tolist(), bounds[:, 1].tolist()
     tb = base.Toolbox()
-    tb.register("population", init_population, low=low, up=up, rng=np_rng)
+    tb.register("population", init_population, low=low, up=up, rng=np_rng,
+                individual=individual)
     if ga.crossover == "sbx":
         tb.register("mate", cx_sbx_bounded, eta=ga.cx_eta, low=low, up=up, rng=py_rng)
     else:
