@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 from deap import tools
 
-from pipeline.study.algorithms.nsga2 import _classes
 from pipeline.study.constraints import (
     DIVERGENCE_WEIGHT,
     Constraint,
@@ -17,6 +16,7 @@ from pipeline.study.constraints import (
     total_violation,
     violations,
 )
+from pipeline.study.state import constrained_individual
 from twmr_core import METRIC_NAMES
 
 TAU = METRIC_NAMES.index("max_abs_tau")
@@ -25,7 +25,7 @@ DIV = METRIC_NAMES.index("diverged")
 
 
 def _ind(values, violation, n_obj=1):
-    _, cls = _classes(n_obj)
+    cls = constrained_individual(n_obj)
     ind = cls([float(values[0]), float(violation)])  # distinct genes: HallOfFame skips twins
     ind.fitness.set(values, violation)
     return ind

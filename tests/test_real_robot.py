@@ -1,0 +1,167 @@
+"""Issue 9 through the tune: constraints, several objectives, robust draws, held-out validation,
+and the config's one-line errors."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline.config import ConfigError, experiment_from_dict, load_experiment
+from pipeline.study.constraints import deb_key
+from pipeline.study.objective import (
+    ExperimentFitness,
+    evaluate,
+    fitness_scenarios,
+    validation_scenarios,
+)
+from pipeline.tune import run_key, tune_experiment
+from twmr_core import evaluate_batch
+
+SCEN = [{"trajectory": "line", "q0": [0.0, 0.0, 0.0], "T": 0.2},
+        {"trajectory": "eight", "q0": [1.0, 2.0, 1.5707963267948966], "T": 0.2}]
+VALID = [{"trajectory": "circle", "q0": [0.0, 0.0, 0.0], "T": 0.3},
+         {"trajectory": "line", "q0": [-1.0, -1.0, 0.0], "T": 0.3}]
+
+
+def _cfg(multi=False, perturbed=True, validation=True, **fitness):
+    d = {"name": "rr", "controllers": ["kanayama"], "seeds": [1], "scenarios": SCEN,
+         "robot": {"plant": {"saturation": True}},
+         "ga": {"population": 6, "generations": 3},
+         "fitness": {"metric": "rms_e_pos", "constraints": ["final_e_pos <= 0.3"]},
+         "disturbance": {"kind": "random", "std": [30.0, 10.0], "cutoff": 2.0}}
+    if perturbed:
+        d["fitness"].update(robust="mean", draws=3)
+    d["fitness"].update(fitness)
+    if multi:
+        d["ga"]["algorithm"] = "nsga2"
+        d["fitness"]["objectives"] = ["rms_e_pos", "max_abs_tau"]
+    if validation:
+        d["validation"] = VALID
+    return d
+
+
+def _tune(tmp_path, d, name, **kw):
+    return tune_experiment(experiment_from_dict(d), tmp_path / name, progress=False, **kw)
+
+
+# -- bad configs: one line naming the key -----------------------------------------------------
+
+@pytest.mark.parametrize("patch, words", [
+    ({"fitness": {"objectives": ["itae", "max_tau"]}, "ga": {"algorithm": "nsga2"}},
+     "fitness.objectives[1]"),
+    ({"fitness": {"constraints": ["max_tau <= tau_max"]}},
+     "fitness.constraints[0]: unknown constraint metric 'max_tau'"),
+    ({"fitness": {"constraints": ["final_e_pos <= tau_min"]}}, "fitness.constraints[0]"),
+    ({"fitness": {"robust": "mean", "draws": 0}}, "fitness.draws must be an integer >= 1"),
+    ({"validation": []}, "validation must be a non-empty list"),
+    ({"fitness": {"objectives": ["itae", "max_abs_tau"]}}, "ga.algorithm = \"nsga2\""),
+    ({"fitness": {"robust": "quantile", "quantile": 1.5}}, "fitness.quantile must be <= 1"),
+])
+def test_bad_config_is_one_line_naming_the_key(patch, words):
+    with pytest.raises(ConfigError) as err:
+        experiment_from_dict(patch, "x.toml")
+    msg = str(err.value)
+    assert words in msg and "\n" not in msg and msg.startswith("x.toml: ")
+
+
+def test_new_keys_stay_out_of_an_old_config_and_its_hash():
+    old = experiment_from_dict({})
+    assert "validation" not in old.to_dict() and "nsga2" not in old.to_dict()
+    assert not {"objectives", "constraints", "quantile"} & set(old.to_dict()["fitness"])
+    new = experiment_from_dict(_cfg(multi=True))
+    assert new.config_hash() != experiment_from_dict(_cfg()).config_hash()
+
+
+def test_real_robot_experiment_loads():
+    exp = load_experiment("experiments/real_robot.toml")
+    assert set(exp.controllers) == {"afsmc", "smc", "kanayama"}
+    assert exp.plant.saturation and exp.plant.tau_max == 20.45
+    assert exp.fitness.robust != "none" and exp.fitness.draws >= 1
+    assert exp.fitness.constraints and len(exp.validation) >= 8
+
+
+# -- the objective ------------------------------------------------------------------------------
+
+def test_quantile_and_worst_aggregate_over_the_draws():
+    rng = np.random.default_rng(0)
+    met = np.abs(rng.normal(size=(4, 6, 18)))
+    met[..., 14] = 0  # not diverged
+    per_draw = met[..., 3].reshape(4, 3, 2).sum(axis=2)  # rms_e_pos summed per draw
+    for mode, ref in (("mean", per_draw.mean(axis=1)), ("worst", per_draw.max(axis=1)),
+                      ("quantile", np.quantile(per_draw, 0.25, axis=1))):
+        e = experiment_from_dict(_cfg(validation=False, robust=mode, quantile=0.25))
+        np.testing.assert_allclose(evaluate(e, met).fitness, ref, rtol=1e-15)
+
+
+def test_violation_counts_every_draw_and_scenario():
+    exp = experiment_from_dict(_cfg(validation=False))
+    met = np.zeros((2, 6, 18))
+    met[1, 4, 16] = 0.6  # one draw-scenario of individual 1 ends 0.6 m away (bound 0.3)
+    ev = evaluate(exp, met)
+    assert ev.violation.tolist() == [0.0, pytest.approx(1.0)]
+
+
+def test_same_draws_for_every_individual_whatever_the_batch(tmp_path):
+    """Common random numbers: each individual's robust fitness is a function of its genes
+    alone, so an individual re-evaluated alone, or in another batch, scores the same."""
+    exp = experiment_from_dict(_cfg(validation=False))
+    res = _tune(tmp_path, _cfg(validation=False), "crn", n_jobs=1)
+    ev = res.tables["evaluations"]
+    genes = ev[["kx", "ky", "ktheta", "kp1", "ki1", "kd1", "kp2", "ki2", "kd2"]].to_numpy()
+    packed = fitness_scenarios(exp)
+
+    def evaluator(g):
+        return evaluate_batch("kanayama", g, packed, exp.nominal, exp.options)
+
+    fit = ExperimentFitness(exp, evaluator)
+    alone = np.array([fit(genes[i:i + 1])[0][0] for i in (0, len(genes) - 1)])
+    reversed_batch = fit(genes[::-1])[0][::-1]
+    assert alone.tolist() == ev.fitness.to_numpy()[[0, -1]].tolist()
+    assert reversed_batch.tolist() == ev.fitness.tolist()
+    assert ev.groupby("gen").size().size == 4  # several generations, one set of draws
+
+
+# -- validation ---------------------------------------------------------------------------------
+
+def test_validation_never_reaches_the_fitness(tmp_path):
+    with_v = _tune(tmp_path, _cfg(), "v1", n_jobs=1)
+    without = _tune(tmp_path, _cfg(validation=False), "v0", n_jobs=1)
+    exp = with_v.experiment
+    assert run_key(exp) == run_key(without.experiment)
+    assert {s.trajectory for s in fitness_scenarios(exp)} == {"line", "eight"}
+    pd.testing.assert_frame_equal(with_v.tables["evaluations"], without.tables["evaluations"])
+    assert "validation" not in without.tables
+    val = with_v.tables["validation"]
+    assert len(val) == len(VALID) and set(val.trajectory) == {"circle", "line"}
+    assert val.success.tolist() == ((val.final_e_pos < 0.05) & ~val.diverged).tolist()
+    assert len(validation_scenarios(exp)) == len(VALID)
+    back = pd.read_parquet(tmp_path / "v1" / "rr" / "validation.parquet")
+    assert back.final_e_pos.tolist() == val.final_e_pos.tolist()
+
+
+# -- constraint-domination in the tune ----------------------------------------------------------
+
+def test_ga_best_is_deb_best_of_every_evaluation(tmp_path):
+    res = _tune(tmp_path, _cfg(validation=False), "deb", n_jobs=1)
+    ev = res.tables["evaluations"]
+    assert (ev.violation >= 0).all()
+    i = min(range(len(ev)), key=lambda j: deb_key(ev.fitness[j], ev.violation[j]))
+    assert res.tables["runs"].best_fitness[0] == ev.fitness[i]
+
+
+# -- identical for n_jobs 1 and 2 and after a resume ---------------------------------------------
+
+@pytest.mark.parametrize("multi", [True, False], ids=["nsga2", "robust-ga"])
+def test_identical_for_n_jobs_and_after_resume(tmp_path, multi):
+    d = _cfg(multi=multi)
+    one = _tune(tmp_path, d, "a", n_jobs=1)
+    two = _tune(tmp_path, d, "b", n_jobs=2)
+    _tune(tmp_path, d, "c", n_jobs=2, stop_after=1)
+    resumed = _tune(tmp_path, d, "c", n_jobs=1, resume=True)
+    names = ["evaluations", "generations", "validation"] + (["pareto"] if multi else [])
+    for other in (two, resumed):
+        for t in names:
+            pd.testing.assert_frame_equal(one.tables[t], other.tables[t])
+    if multi:
+        hv = one.tables["generations"].hypervolume
+        assert hv.notna().all() and (hv.diff().dropna() >= 0).all()
+        assert one.tables["pareto"]["rank"].min() == 0
