@@ -14,13 +14,16 @@ population  one population (30 x the four thesis scenarios x 5 s = 600,000 indiv
             processes splitting rows (pipeline.parallel.BatchEvaluator)
 ga          one default GA run (30 x 30), its wall time split into evaluation and GA overhead;
             the whole `make tune` batch (2 controllers x 5 seeds)
+robust      one GA run with a robust fitness over K = 8 perturbed plants (issue 9) against the
+            plain GA run of the same experiment, both measured here on 2 threads
 scaling     population 30, 300, 3000 and T = 5, 10, 20 s (ns per individual-step stays flat if
             the cost is linear)
 compile     the first call in a fresh process: cold (empty NUMBA_CACHE_DIR) and cached
 memory      peak RSS of a process that evaluates 30 or 3000 individuals
 
 Targets: <= 40 ns per individual-step per core; <= 12 ms per population on 2 cores;
-<= 0.5 s per GA run; <= 10 s for `make tune`; 3000 individuals within 50 MB of 30.
+<= 0.5 s per GA run; <= 10 s for `make tune`; 3000 individuals within 50 MB of 30; a K = 8
+robust GA run <= about 8x the plain one.
 """
 
 from __future__ import annotations
@@ -41,6 +44,8 @@ TARGET_POP_MS = 12.0      # one population on 2 cores [ms]
 TARGET_GA_S = 0.5         # one GA run [s]
 TARGET_TUNE_S = 10.0      # `make tune` [s]
 TARGET_RSS_MB = 50.0      # 3000 vs 30 individuals [MB]
+ROBUST_DRAWS = 8          # K perturbed plants of the robust row
+TARGET_ROBUST_RATIO = 8.0  # a K = 8 robust GA run against the plain one [x]
 
 # The rows of the population section, by which the 2-core splits are picked.
 POP_ONE_THREAD = "fast, 1 thread"
@@ -320,6 +325,44 @@ def _ga_section(tab, exp, evaluators, quick):
     return walls
 
 
+def _ga_wall(exp, controller, seed, repeats) -> float:
+    """Best-of-``repeats`` wall time [s] of one GA run of ``exp`` on 2 threads (fitness on
+    ``fitness_scenarios(exp)``, JIT and pool warmed first)."""
+    from pipeline.study.algorithms.ga import run as run_ga
+    from pipeline.study.objective import ExperimentFitness, fitness_scenarios
+    from twmr_core import pack_scenarios
+
+    packed = pack_scenarios(fitness_scenarios(exp), exp.nominal)
+    with _FastThreads(controller, packed, exp.nominal, exp.options, 2) as ev:
+        fit = ExperimentFitness(exp, ev)
+        fit(_population(controller, 4))
+        walls = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            run_ga(exp, controller, seed, fit)
+            walls.append(time.perf_counter() - t0)
+    return min(walls)
+
+
+def _robust_section(tab, exp, quick):
+    """A GA run scored over K = 8 perturbed plants (robust = 'mean', the experiment's
+    [uncertainty]) against the plain GA run, measured in the same bench run."""
+    from pipeline.config import experiment_from_dict
+
+    controller, seed = exp.controllers[0], exp.seeds[0]
+    repeats = 1 if quick else 3
+    plain = _ga_wall(exp, controller, seed, repeats)
+    d = exp.to_dict()
+    d["fitness"].update(robust="mean", draws=ROBUST_DRAWS)
+    robust = _ga_wall(experiment_from_dict(d, exp.source), controller, seed, repeats)
+    ratio = robust / plain
+    tab.add("robust", f"GA run, robust fitness over K = {ROBUST_DRAWS} plants", robust, "s",
+            baseline=plain, ratio=ratio, target=TARGET_ROBUST_RATIO,
+            met=ratio <= TARGET_ROBUST_RATIO,
+            note=f"{controller} seed {seed}, 2 threads; baseline: the plain GA run; "
+                 f"ratio: robust / plain ({ROBUST_DRAWS}x the scenarios)")
+
+
 def _scaling_section(tab, scenarios_fn, nominal, options, quick):
     from twmr_core import pack_scenarios
 
@@ -486,6 +529,7 @@ def run(args) -> int:
         return [Scenario(s.trajectory, s.q0, T=T, dt=s.dt, plant=s.plant) for s in
                 fitness_scenarios(exp)]
 
+    step("robust", _robust_section, tab, exp, args.quick)
     step("scaling", _scaling_section, tab, scenarios_fn, nominal, options, args.quick)
     step("compile", _compile_section, tab)
     step("memory", _memory_section, tab, args.quick)
@@ -502,7 +546,8 @@ def run(args) -> int:
                       block=fast.BLOCK, targets={"ns_per_step": TARGET_NS,
                                                  "population_ms": TARGET_POP_MS,
                                                  "ga_s": TARGET_GA_S, "tune_s": TARGET_TUNE_S,
-                                                 "rss_mb": TARGET_RSS_MB})
+                                                 "rss_mb": TARGET_RSS_MB,
+                                                 "robust_ratio": TARGET_ROBUST_RATIO})
     path = write_table(tab.frame(), out / "bench.parquet", meta)
     print(f"wrote {path}")
     return 0
