@@ -165,3 +165,42 @@ def test_identical_for_n_jobs_and_after_resume(tmp_path, multi):
         hv = one.tables["generations"].hypervolume
         assert hv.notna().all() and (hv.diff().dropna() >= 0).all()
         assert one.tables["pareto"]["rank"].min() == 0
+
+
+# -- the report section -------------------------------------------------------------------------
+
+def test_report_section_from_a_small_tune(tmp_path):
+    from pipeline.report.markdown import Document
+    from pipeline.report.sections.real_robot import has_results, section_real_robot
+
+    d = {**_cfg(), "name": "real_robot", "controllers": ["kanayama", "afsmc"]}
+    d["ga"] = {"algorithm": "nsga2", "population": 6, "generations": 2}
+    d["fitness"]["objectives"] = ["rms_e_pos"]
+    res = _tune(tmp_path, d, "res", n_jobs=1)
+    assert has_results(tmp_path / "res")
+    (tmp_path / "rep" / "figures").mkdir(parents=True)
+    doc = Document(tmp_path / "rep")
+    section_real_robot(doc, tmp_path / "res")
+    assert (tmp_path / "rep" / "figures" / "real_robot_tradeoff.png").stat().st_size > 0
+    tv = doc.tables["real_robot_validation"]
+    assert set(tv.controller) == {"kanayama", "afsmc"} and set(tv.set) == {"tuning",
+                                                                          "validation"}
+    assert tv[tv.set == "validation"].scenarios.tolist() == [len(VALID)] * 2
+    pts = doc.tables["real_robot_tradeoff"]
+    assert (pts.kind == "population").sum() == 2 * 6 and (pts.kind == "thesis").sum() == 1
+    assert "twmr robustness" in doc.text()  # no robustness table yet: it says how to make one
+    assert len(res.tables["pareto"]) == 12
+
+
+def test_verdict_names_the_most_successful_controller():
+    from pipeline.report.sections.real_robot import verdict
+
+    rob = pd.DataFrame({"controller": ["afsmc", "kanayama"],
+                        "condition": ["saturated + disturbance"] * 2, "n": [800, 800],
+                        "success_rate": [0.96, 0.995], "median_rms_e_pos": [0.70, 0.75],
+                        "median_max_abs_tau": [1e5, 2e3]})
+    tv = pd.DataFrame({"controller": ["afsmc", "kanayama"], "set": ["validation"] * 2,
+                       "scenarios": [8, 8], "succeeded": [8, 6]})
+    assert verdict(rob, tv).startswith("**Put kanayama on this robot.**")
+    rob.loc[0, "success_rate"] = 0.995  # a tie on success: the lower RMS e_pos decides
+    assert verdict(rob, tv).startswith("**Put afsmc on this robot.**")

@@ -37,6 +37,7 @@ from .sections.feasibility import section_feasibility, section_saturation
 from .sections.figures import section_figures
 from .sections.notes import section_notes
 from .sections.overview import headline, headline_md, intro
+from .sections.real_robot import has_results, section_real_robot
 from .sections.tracking import section_tracking
 from .sections.tuning import section_controllers, section_gains
 from .simulations import check_reproduced, log_frame, simulate_set
@@ -250,6 +251,10 @@ def _write(results: Path, out: Path, log, main: str | None):
         doc.figures += [p.relative_to(doc.out).as_posix()
                         for p in sorted((doc.out / "figures").glob("*.png"))
                         if p.relative_to(doc.out).as_posix() not in doc.figures]
+    if has_results(results):
+        log("report: tuning for the real robot")
+        doc.h(2, "8. Tuning for the real robot")
+        section_real_robot(doc, results)
     (out / "README.md").write_text(doc.text(), encoding="utf-8")
     (out / "headline.md").write_text(headline_md(doc), encoding="utf-8")
     n_csv = len(list((out / "tables").glob("*.csv")))

@@ -1,0 +1,61 @@
+"""The trade-off figure of the real-robot tune: tracking error against commanded peak torque."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .style import colours, save, subplots
+
+
+def tradeoff(points: pd.DataFrame, tau_max: float, path: Path) -> Path:
+    """One panel per controller: every final-population member (x: commanded peak |τ| over the
+    tuning scenarios [N m], log scale; y: RMS e_pos summed over them [m]), feasible ones
+    filled, infeasible hollow; the run's chosen gains as stars, the thesis's gains as a cross,
+    the members of a multi-objective front (kind 'front') as a line, and the actuator limit
+    τ_max as a vertical line. A diverged point (NaN RMS) is not drawn; the panel's title counts
+    them.
+
+    Parameters
+    ----------
+    points : DataFrame — columns controller, kind ('population', 'chosen', 'thesis', 'front'),
+        feasible (bool), max_abs_tau [N m], rms_e_pos [m]
+    tau_max : float — the wheels' torque limit [N m]
+    path : where the PNG goes
+    """
+    ctrls = list(dict.fromkeys(points.controller))
+    col = colours(ctrls)
+    fig, axes = subplots(1, len(ctrls), figsize=(4.6 * len(ctrls), 4.0), squeeze=False)
+    for ax, c in zip(axes.flat, ctrls, strict=True):
+        every = points[points.controller == c]
+        sel = every[np.isfinite(every.rms_e_pos)]
+        pop = sel[sel.kind == "population"]
+        for feas, face in ((True, col[c]), (False, "none")):
+            p = pop[pop.feasible == feas]
+            ax.scatter(p.max_abs_tau, p.rms_e_pos, s=14, facecolors=face, edgecolors=col[c],
+                       label=f"final population, {'feasible' if feas else 'infeasible'}")
+        ch = sel[sel.kind == "chosen"]
+        ax.scatter(ch.max_abs_tau, ch.rms_e_pos, s=110, marker="*", color="black",
+                   label="chosen gains (one per seed)", zorder=3)
+        th = sel[sel.kind == "thesis"]
+        if len(th):
+            ax.scatter(th.max_abs_tau, th.rms_e_pos, s=70, marker="X", color="tab:red",
+                       label="thesis-tuned gains", zorder=3)
+        fr = sel[sel.kind == "front"].sort_values("max_abs_tau")
+        if len(fr):
+            ax.plot(fr.max_abs_tau, fr.rms_e_pos, "-o", color="tab:purple", ms=3, lw=1,
+                    label="NSGA-II front (RMS, peak |τ|), feasible")
+        ax.axvline(tau_max, color="grey", ls="--", lw=1, label=f"τ_max = {tau_max:g} N m")
+        ax.set_xscale("log")
+        n_div = len(every) - len(sel)
+        kinds = ", ".join(sorted(set(every.kind) - set(sel.kind)))
+        ax.set_title(c + (f" ({n_div} diverged not drawn{': ' + kinds if kinds else ''})"
+                          if n_div else ""), fontsize=9)
+        ax.set_xlabel("commanded peak |τ| over the scenarios [N m]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=6, loc="best")
+    axes.flat[0].set_ylabel("RMS e_pos summed over the scenarios [m]")
+    fig.tight_layout()
+    return save(fig, path)

@@ -1,0 +1,197 @@
+"""The "Tuning for the real robot" section (issue 9), from a constrained / robust tune with
+held-out validation (``experiments/real_robot.toml``) and its ``twmr robustness`` table.
+
+:func:`section_real_robot` reads ``<results>/<name>/`` (runs, pareto, validation, metrics and,
+if present, robustness.parquet), draws the trade-off figure
+(:func:`pipeline.report.figures.real_robot.tradeoff`) and writes the tables and a verdict
+computed from them. The only simulation is the trade-off figure's: the final population of
+each run and the thesis's gains on the experiment's nominal scenarios (one batch per run).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from twmr_core import THESIS_GAINS, evaluate_batch
+from twmr_core.metrics import METRIC_NAMES
+from twmr_core.params import GENE_NAMES
+
+from ...config import experiment_from_dict
+from ...robustness import OUT_FILE, SUCCESS_TOL, summarize
+from ...study.constraints import deb_key
+from ...study.objective import nominal_scenarios
+from ...tableset import read_tables, table_meta
+from ..figures.real_robot import tradeoff
+from ..markdown import pct
+
+NAME = "real_robot"
+PARETO_NAME = "real_robot_pareto"  # docs/research/issue9_pareto.py: NSGA-II (RMS, peak |τ|)
+_TAU = METRIC_NAMES.index("max_abs_tau")
+_RMS = METRIC_NAMES.index("rms_e_pos")
+_DIV = METRIC_NAMES.index("diverged")
+
+
+def has_results(results: Path, name: str = NAME) -> bool:
+    """Whether ``results/<name>`` holds a tune with held-out validation."""
+    return (Path(results) / name / "validation.parquet").exists()
+
+
+def chosen_runs(runs: pd.DataFrame, evaluations: pd.DataFrame) -> pd.DataFrame:
+    """Each controller's chosen run: the best by Deb's rules over the runs' chosen gains
+    (a feasible run first, then the lower fitness; else the smaller violation)."""
+    viol = {}
+    for rid, sub in evaluations.groupby("run_id"):
+        best = runs.loc[runs.run_id == rid, "best_fitness"].iloc[0]
+        viol[rid] = float(sub.violation[sub.fitness == best].min())
+    r = runs.assign(violation=runs.run_id.map(viol))
+    pick = [min(sub.index, key=lambda i: deb_key(r.best_fitness[i], r.violation[i]))
+            for _, sub in r.groupby("controller", sort=False)]
+    return r.loc[pick].reset_index(drop=True)
+
+
+def _points(exp, runs: pd.DataFrame, pareto: pd.DataFrame,
+            front: pd.DataFrame | None = None) -> pd.DataFrame:
+    """Commanded peak |τ| and summed RMS e_pos of every final-population member, each run's
+    chosen gains, the thesis's gains and the feasible rank-0 members of a multi-objective
+    ``front`` (a pareto table), on the experiment's nominal scenarios."""
+    scen = nominal_scenarios(exp)
+    rows = []
+
+    def add(c, kind, genes, feasible):
+        met = evaluate_batch(c, genes, scen, exp.nominal, exp.options)
+        ok = ~(met[..., _DIV] != 0).any(axis=1)
+        for j in range(len(genes)):
+            rows.append({"controller": c, "kind": kind, "feasible": bool(feasible[j]),
+                         "max_abs_tau": float(met[j, :, _TAU].max()),
+                         "rms_e_pos": float(met[j, :, _RMS].sum()) if ok[j] else np.nan})
+
+    for c in dict.fromkeys(runs.controller):
+        names = list(GENE_NAMES[c])
+        pop = pareto[pareto.controller == c]
+        add(c, "population", pop[names].to_numpy(float), pop.feasible.to_numpy())
+        sub = runs[runs.controller == c]
+        add(c, "chosen", sub[names].to_numpy(float), np.ones(len(sub), bool))
+        if c in THESIS_GAINS:
+            add(c, "thesis", np.array([THESIS_GAINS[c]]), [True])
+        if front is not None:
+            fr = front[(front.controller == c) & (front["rank"] == 0) & front.feasible]
+            add(c, "front", fr[names].to_numpy(float), fr.feasible.to_numpy())
+    return pd.DataFrame(rows)
+
+
+def _robustness_table(path: Path, chosen: pd.DataFrame) -> pd.DataFrame | None:
+    if not path.exists():
+        return None
+    table = pd.read_parquet(path)
+    table = table[table.run_id.isin(set(chosen.run_id))].assign(is_best=True)
+    s = summarize(table)
+    s["condition"] = [("saturated" if a else "ideal actuator") + (" + disturbance" if b else "")
+                      for a, b in zip(s.saturation, s.disturbed, strict=True)]
+    return s[["controller", "condition", "n", "success_rate", "median_rms_e_pos",
+              "median_max_abs_tau"]]
+
+
+def _tuning_vs_validation(chosen, metrics, validation) -> pd.DataFrame:
+    rows = []
+    for _, r in chosen.iterrows():
+        for label, t in (("tuning", metrics), ("validation", validation)):
+            sub = t[t.run_id == r.run_id]
+            ok = (sub.final_e_pos < SUCCESS_TOL) & ~sub.diverged.astype(bool)
+            rows.append({"controller": r.controller, "run": r.run_id, "set": label,
+                         "scenarios": len(sub), "succeeded": int(ok.sum()),
+                         "mean RMS e_pos [m]": float(sub.rms_e_pos.mean()),
+                         "worst final e_pos [m]": float(sub.final_e_pos.max()),
+                         "median peak |τ| commanded [N m]": float(sub.max_abs_tau.median())})
+    return pd.DataFrame(rows)
+
+
+def verdict(rob: pd.DataFrame | None, tv: pd.DataFrame) -> str:
+    """Plain words from the measurements: the controller with the highest success under the
+    saturated, disturbed plant (ties: the lower median RMS e_pos), and its cost."""
+    val = tv[tv.set == "validation"].set_index("controller")
+    if rob is None:
+        key = val.succeeded.sort_values(ascending=False)
+        best = key.index[0]
+        return (f"Without a robustness table (run `twmr robustness --results "
+                f"results/{NAME} --draws 200`) only the validation speaks: {best} succeeds on "
+                f"{int(val.succeeded[best])} / {int(val.scenarios[best])} held-out scenarios.")
+    hard = rob[rob.condition == "saturated + disturbance"].set_index("controller")
+    order = sorted(hard.index, key=lambda c: (-hard.success_rate[c], hard.median_rms_e_pos[c]))
+    best = order[0]
+    parts = [f"**Put {best} on this robot.** Under |τ| ≤ τ_max with the disturbance it succeeds "
+             f"in {pct(hard.success_rate[best])} of the {int(hard.n[best])} perturbed runs, with "
+             f"a median RMS e_pos of {hard.median_rms_e_pos[best]:.3f} m, and on "
+             f"{int(val.succeeded[best])} / {int(val.scenarios[best])} held-out scenarios; it "
+             f"commands a median peak of {hard.median_max_abs_tau[best]:.3g} N m against the "
+             f"wheels' τ_max."]
+    for c in order[1:]:
+        parts.append(f"{c}: {pct(hard.success_rate[c])} success, median RMS e_pos "
+                     f"{hard.median_rms_e_pos[c]:.3f} m, {int(val.succeeded[c])} / "
+                     f"{int(val.scenarios[c])} validation scenarios, median commanded peak "
+                     f"{hard.median_max_abs_tau[c]:.3g} N m.")
+    return " ".join(parts)
+
+
+def section_real_robot(doc, results: Path, name: str = NAME) -> None:
+    """Write the section into ``doc`` (a :class:`pipeline.report.markdown.Document`).
+
+    Parameters
+    ----------
+    doc : Document
+    results : the results root holding ``<name>/``
+    name : the experiment folder
+    """
+    folder = Path(results) / name
+    names = ("runs", "evaluations", "metrics", "validation") + (
+        ("pareto",) if (folder / "pareto.parquet").exists() else ())
+    t = read_tables(folder, names, columns={"evaluations": ["run_id", "fitness", "violation"]})
+    runs, evaluations, metrics, validation = (t["runs"], t["evaluations"], t["metrics"],
+                                              t["validation"])
+    exp = experiment_from_dict(table_meta(folder)["config"], str(folder / "runs.parquet"))
+    chosen = chosen_runs(runs, evaluations)
+    f = exp.fitness
+    doc.p(f"Experiment `{name}` ({exp.source}): controllers {', '.join(exp.controllers)}, "
+          f"seeds {', '.join(map(str, exp.seeds))}; the plant limits |τ| ≤ "
+          f"{exp.plant.tau_max:g} N m per wheel; objective(s) {', '.join(f.objective_names)} "
+          f"with robust = '{f.robust}' over K = {f.draws} perturbed plants (the same for every "
+          f"individual), constraints {', '.join(f.constraints) or 'none'} by Deb's rules, "
+          f"algorithm '{exp.ga.algorithm}'; {len(exp.validation)} held-out validation "
+          "scenarios that the fitness never sees. Each controller's chosen run is its Deb-best "
+          f"seed: {', '.join(chosen.run_id)}.")
+    if "pareto" in t:
+        pf = Path(results) / PARETO_NAME
+        front = (read_tables(pf, ("pareto",))["pareto"] if (pf / "pareto.parquet").exists()
+                 else None)
+        pts = _points(exp, runs, t["pareto"], front)
+        path = tradeoff(pts, exp.plant.tau_max, doc.out / "figures" / "real_robot_tradeoff.png")
+        summ = pts.groupby(["controller", "kind"], sort=False).agg(
+            points=("rms_e_pos", "size"), feasible=("feasible", "sum"),
+            diverged=("rms_e_pos", lambda x: int(x.isna().sum())),
+            min_peak_tau=("max_abs_tau", "min"), median_peak_tau=("max_abs_tau", "median"),
+            min_rms=("rms_e_pos", "min"), median_rms=("rms_e_pos", "median")).reset_index()
+        doc.table("real_robot_tradeoff", pts, md=summ,
+                  caption="Commanded peak |τ| [N m] and summed RMS e_pos [m] on the nominal "
+                          "scenarios (saturated plant, the experiment's disturbance); 'front': "
+                          f"the feasible first front of `{PARETO_NAME}` "
+                          "(docs/research/issue9_pareto.py), when present:")
+        doc.figure(path, "Tracking against commanded peak torque on the nominal scenarios: "
+                         "final populations, chosen gains, the thesis's gains and the NSGA-II "
+                         "front, with τ_max")
+    rob = _robustness_table(folder / OUT_FILE, chosen)
+    if rob is not None:
+        doc.table("real_robot_robustness", rob,
+                  formats={"success_rate": pct},
+                  caption="Robustness of the chosen gains (`twmr robustness`, its draws held "
+                          "out from the tuning draws):")
+    tv = _tuning_vs_validation(chosen, metrics, validation)
+    doc.table("real_robot_validation", tv,
+              caption="Tuning scenarios against held-out validation scenarios, chosen gains, "
+                      f"success = final e_pos < {SUCCESS_TOL:g} m and not diverged:")
+    per = validation[validation.run_id.isin(set(chosen.run_id))].pivot_table(
+        index="scenario_label", columns="controller", values="final_e_pos")
+    doc.table("real_robot_validation_scenarios", per.reset_index(),
+              caption="Final e_pos [m] of the chosen gains on each validation scenario:")
+    doc.p(verdict(rob, tv))
