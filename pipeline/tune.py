@@ -379,4 +379,4 @@ def summary(result: TuneResult) -> str:
 
 def tables_line(result: TuneResult) -> str:
     """Where the tables went, as one line."""
-    return f"tables: {result.out_dir}/{{{','.join(TABLES)}}}.parquet"
+    return f"tables: {result.out_dir}/{{{','.join(result.tables or TABLES)}}}.parquet"

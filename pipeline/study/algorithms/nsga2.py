@@ -195,11 +195,8 @@ def run(exp, controller: str, seed: int, fitness, *, run_key: str = "",
     seed : int — seeds both generators (:func:`.operators.seed_rngs`)
     fitness : callable — genes (n, n_genes) -> (objectives, diverged[, violation]); see the
         module docstring; called once per generation with every changed individual
-    run_key : str — identifies the config; a checkpoint made with another key is refused
-    checkpoint : path, optional — written after every generation
-    resume : bool — continue from ``checkpoint`` if it exists
-    stop_after : int, optional — stop after this generation (an interruption, for tests)
-    progress : tqdm-like, optional — ``update(1)`` and ``set_postfix_str`` after each generation
+    run_key, checkpoint, resume, stop_after, progress : as in the contract of
+        :mod:`pipeline.study.algorithms` (and :func:`.ga.run`)
 
     Returns
     -------
