@@ -13,6 +13,10 @@ four thesis scenarios, T = 5 s), with a progress bar, and writes under OUT/<expe
   metrics.parquet       SPEC §8 metrics of each run's best individual on each scenario
   trajectories.parquet  the time series of each run's best individual on each scenario (the
                         columns of `twmr simulate`) with run_id, controller, scenario
+  validation.parquet    with [[validation]]: the metrics of each run's chosen gains on the
+                        held-out scenarios, and success (final e_pos < 0.05 m, not diverged)
+  pareto.parquet        with ga.algorithm = "nsga2": each run's final population: rank,
+                        objectives obj_<metric>, violation, crowding, genes
   checkpoints/          one pickle per run, rewritten after every generation
 
 Each table is a Parquet dataset folder, one part per run (pandas.read_parquet reads it whole);
