@@ -13,10 +13,10 @@ from .style import colours, save, subplots
 def tradeoff(points: pd.DataFrame, tau_max: float, path: Path) -> Path:
     """One panel per controller: every final-population member (x: commanded peak |τ| over the
     tuning scenarios [N m], log scale; y: RMS e_pos summed over them [m]), feasible ones
-    filled, infeasible hollow; the run's chosen gains as stars, the thesis's gains as a cross,
-    the members of a multi-objective front (kind 'front') as a line, and the actuator limit
-    τ_max as a vertical line. A diverged point (NaN RMS) is not drawn; the panel's title counts
-    them.
+    filled, infeasible hollow; the runs' chosen gains as stars (hollow: infeasible), the
+    thesis's gains as a cross, the members of a multi-objective front (kind 'front') as
+    squares, and the actuator limit τ_max as a vertical line. A diverged point (NaN RMS) is
+    not drawn; the panel's title counts them.
 
     Parameters
     ----------
@@ -37,16 +37,19 @@ def tradeoff(points: pd.DataFrame, tau_max: float, path: Path) -> Path:
             ax.scatter(p.max_abs_tau, p.rms_e_pos, s=14, facecolors=face, edgecolors=col[c],
                        label=f"final population, {'feasible' if feas else 'infeasible'}")
         ch = sel[sel.kind == "chosen"]
-        ax.scatter(ch.max_abs_tau, ch.rms_e_pos, s=110, marker="*", color="black",
-                   label="chosen gains (one per seed)", zorder=3)
+        for feas, face in ((True, "black"), (False, "none")):
+            p = ch[ch.feasible == feas]
+            ax.scatter(p.max_abs_tau, p.rms_e_pos, s=110, marker="*", facecolors=face,
+                       edgecolors="black", zorder=3,
+                       label=f"chosen gains (one per seed), {'feasible' if feas else 'infeasible'}")
         th = sel[sel.kind == "thesis"]
         if len(th):
             ax.scatter(th.max_abs_tau, th.rms_e_pos, s=70, marker="X", color="tab:red",
                        label="thesis-tuned gains", zorder=3)
-        fr = sel[sel.kind == "front"].sort_values("max_abs_tau")
+        fr = sel[sel.kind == "front"]
         if len(fr):
-            ax.plot(fr.max_abs_tau, fr.rms_e_pos, "-o", color="tab:purple", ms=3, lw=1,
-                    label="NSGA-II front (RMS, peak |τ|), feasible")
+            ax.scatter(fr.max_abs_tau, fr.rms_e_pos, s=30, marker="s", facecolors="none",
+                       edgecolors="tab:purple", label="NSGA-II front (RMS, peak |τ|), feasible")
         ax.axvline(tau_max, color="grey", ls="--", lw=1, label=f"τ_max = {tau_max:g} N m")
         ax.set_xscale("log")
         n_div = len(every) - len(sel)

@@ -39,14 +39,20 @@ def has_results(results: Path, name: str = NAME) -> bool:
     return (Path(results) / name / "validation.parquet").exists()
 
 
-def chosen_runs(runs: pd.DataFrame, evaluations: pd.DataFrame) -> pd.DataFrame:
-    """Each controller's chosen run: the best by Deb's rules over the runs' chosen gains
-    (a feasible run first, then the lower fitness; else the smaller violation)."""
+def run_violations(runs: pd.DataFrame, evaluations: pd.DataFrame) -> pd.Series:
+    """The violation of each run's chosen gains (the evaluation that gave its best_fitness),
+    indexed like ``runs``."""
     viol = {}
     for rid, sub in evaluations.groupby("run_id"):
         best = runs.loc[runs.run_id == rid, "best_fitness"].iloc[0]
         viol[rid] = float(sub.violation[sub.fitness == best].min())
-    r = runs.assign(violation=runs.run_id.map(viol))
+    return runs.run_id.map(viol)
+
+
+def chosen_runs(runs: pd.DataFrame, evaluations: pd.DataFrame) -> pd.DataFrame:
+    """Each controller's chosen run: the best by Deb's rules over the runs' chosen gains
+    (a feasible run first, then the lower fitness; else the smaller violation)."""
+    r = runs.assign(violation=run_violations(runs, evaluations))
     pick = [min(sub.index, key=lambda i: deb_key(r.best_fitness[i], r.violation[i]))
             for _, sub in r.groupby("controller", sort=False)]
     return r.loc[pick].reset_index(drop=True)
@@ -55,8 +61,9 @@ def chosen_runs(runs: pd.DataFrame, evaluations: pd.DataFrame) -> pd.DataFrame:
 def _points(exp, runs: pd.DataFrame, pareto: pd.DataFrame,
             front: pd.DataFrame | None = None) -> pd.DataFrame:
     """Commanded peak |τ| and summed RMS e_pos of every final-population member, each run's
-    chosen gains, the thesis's gains and the feasible rank-0 members of a multi-objective
-    ``front`` (a pareto table), on the experiment's nominal scenarios."""
+    chosen gains (``runs`` with a violation column), the thesis's gains and the feasible
+    rank-0 members of a multi-objective ``front`` (a pareto table), on the experiment's
+    nominal scenarios."""
     scen = nominal_scenarios(exp)
     rows = []
 
@@ -73,7 +80,7 @@ def _points(exp, runs: pd.DataFrame, pareto: pd.DataFrame,
         pop = pareto[pareto.controller == c]
         add(c, "population", pop[names].to_numpy(float), pop.feasible.to_numpy())
         sub = runs[runs.controller == c]
-        add(c, "chosen", sub[names].to_numpy(float), np.ones(len(sub), bool))
+        add(c, "chosen", sub[names].to_numpy(float), (sub.violation <= 0).to_numpy())
         if c in THESIS_GAINS:
             add(c, "thesis", np.array([THESIS_GAINS[c]]), [True])
         if front is not None:
@@ -165,7 +172,8 @@ def section_real_robot(doc, results: Path, name: str = NAME) -> None:
         pf = Path(results) / PARETO_NAME
         front = (read_tables(pf, ("pareto",))["pareto"] if (pf / "pareto.parquet").exists()
                  else None)
-        pts = _points(exp, runs, t["pareto"], front)
+        pts = _points(exp, runs.assign(violation=run_violations(runs, evaluations)),
+                      t["pareto"], front)
         path = tradeoff(pts, exp.plant.tau_max, doc.out / "figures" / "real_robot_tradeoff.png")
         summ = pts.groupby(["controller", "kind"], sort=False).agg(
             points=("rms_e_pos", "size"), feasible=("feasible", "sum"),
