@@ -1,0 +1,115 @@
+"""The run loop every ask/tell algorithm shares: budget, evaluation in batches, logbook,
+checkpoints after every generation and bit-identical resume.
+
+An algorithm core is any object with ``ask(k) -> U`` (at most ``k`` points of [0, 1]^n, shape
+(m, n)), ``tell(fitness)`` (the fitness of the points of the last ``ask``) and ``state`` (plain,
+picklable data from which ``make_core(n, seed, state)`` rebuilds it exactly). One generation is
+one ``ask``, ONE batch through the fitness, one ``tell``. One evaluation is one gene vector
+through the fitness; the budget is ``ga.population * ga.generations`` evaluations and is never
+exceeded. Every random draw is the core's, from the seed, so the result does not depend on how
+the fitness splits its batch (n_jobs, backend).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+from deap import creator, tools
+
+from pipeline.config import Experiment
+from pipeline.ga import LOG_FIELDS
+
+from ._runstate import RunState, load_checkpoint, save_checkpoint
+from .bounds import to_genes
+
+
+def budget(exp: Experiment) -> int:
+    """Evaluations one run may spend: ``ga.population * ga.generations`` (900 for the thesis)."""
+    return exp.ga.population * exp.ga.generations
+
+
+def _record(state: RunState, gen: int, fit: np.ndarray, penalty: float):
+    state.logbook.record(gen=gen, nevals=len(fit), min=float(fit.min()),
+                         median=float(np.median(fit)), mean=float(fit.mean()),
+                         std=float(fit.std()), max=float(fit.max()), best=state.best_fitness,
+                         n_penalized=int((fit >= penalty).sum()))
+
+
+def run_ask_tell(exp: Experiment, controller: str, seed: int, fitness, algorithm: str,
+                 make_core, *, run_key: str = "", checkpoint: str | Path | None = None,
+                 resume: bool = False, stop_after: int | None = None,
+                 progress=None) -> RunState:
+    """Run (or resume) one run of an ask/tell algorithm.
+
+    Parameters
+    ----------
+    exp : Experiment — its bounds and budget (:func:`budget`) are used
+    controller : str
+    seed : int
+    fitness : callable — genes (n, n_genes) -> (fitness (n,), diverged (n,) bool), called once
+        per generation with the whole generation
+    algorithm : str — the algorithm's name, stored in the state and checked on resume
+    make_core : callable — (n_genes, seed, state or None) -> core (module docstring)
+    run_key, checkpoint, resume, stop_after, progress : as :func:`pipeline.ga.run_ga`
+        (``stop_after`` counts generations from 0, the first batch)
+
+    Returns
+    -------
+    RunState — ``population`` is the last generation, ``hof`` the best-ever individuals,
+    ``algo_state`` the core's state; ``finished`` is False only when ``stop_after`` stopped it
+    """
+    bounds = exp.bounds_array(controller)
+    n_max = budget(exp)
+    t_start = time.perf_counter()
+    state = None
+    if resume and checkpoint is not None and Path(checkpoint).exists():
+        state = load_checkpoint(checkpoint)
+        if (state.controller, state.seed, state.run_key, state.algorithm) != (
+                controller, seed, run_key, algorithm):
+            raise ValueError(f"{checkpoint}: the checkpoint belongs to another run or config "
+                             f"({state.algorithm}, {state.controller}, seed {state.seed}, "
+                             f"config {state.run_key}); run without --resume to start again")
+        if progress is not None:
+            progress.update(state.gen + 1)
+        if state.finished:
+            return state
+        core = make_core(len(bounds), seed, state.algo_state)
+        wall0 = state.wall_s
+    else:
+        core = make_core(len(bounds), seed, None)
+        hof = tools.HallOfFame(max(1, exp.ga.elite))
+        logbook = tools.Logbook()
+        logbook.header = LOG_FIELDS
+        state = RunState(controller, seed, run_key, -1, [], hof, logbook, [], [], [], [], (),
+                         {}, 0.0, False, algo_state=core.state, algorithm=algorithm)
+        wall0 = 0.0
+
+    while state.n_evaluations < n_max:
+        if stop_after is not None and state.gen >= stop_after:
+            return state
+        genes = to_genes(core.ask(n_max - state.n_evaluations), bounds)
+        fit, div = fitness(genes)
+        fit, div = np.asarray(fit, dtype=float), np.asarray(div, dtype=bool)
+        core.tell(fit)
+        pop = [creator.TwmrIndividual(row) for row in genes.tolist()]
+        for ind, f in zip(pop, fit.tolist(), strict=True):
+            ind.fitness.values = (f,)
+        state.gen += 1
+        state.population = pop
+        state.hof.update(pop)
+        _record(state, state.gen, fit, exp.options.penalty)
+        state.eval_gen.append(state.gen)
+        state.eval_genes.append(genes)
+        state.eval_fitness.append(fit)
+        state.eval_diverged.append(div)
+        state.algo_state = core.state
+        state.finished = state.n_evaluations >= n_max
+        state.wall_s = wall0 + (time.perf_counter() - t_start)
+        if checkpoint is not None:
+            save_checkpoint(state, checkpoint)
+        if progress is not None:
+            progress.update(1)
+            progress.set_postfix_str(f"best {state.best_fitness:.4g}")
+    return state

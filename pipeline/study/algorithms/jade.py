@@ -1,0 +1,212 @@
+"""JADE: differential evolution with self-adaptive mutation and crossover rates (Zhang and
+Sanderson, "JADE: Adaptive Differential Evolution With Optional External Archive", IEEE TEC
+13(5), 2009), in the normalised gene space [0, 1]^n.
+
+- Each generation builds one trial vector per individual, "current-to-pbest/1" with binomial
+  crossover: v = x_i + F_i (x_pbest - x_i) + F_i (x_r1 - x_r2), where x_pbest is one of the best
+  ``p_best`` share of the population and x_r2 may come from the archive of replaced parents.
+  Every trial differs from its parent in at least one gene, so every evaluation is new; all
+  trials are evaluated as ONE batch, then each replaces its parent when it is no worse
+  (one-to-one survivor selection: an elitist algorithm that never loses its best).
+- Self-adaptation: F_i ~ Cauchy(mu_F, 0.1), CR_i ~ N(mu_CR, 0.1); the means move towards the
+  values that produced successful trials (Lehmer mean for F), so the step adapts to the
+  landscape instead of being a fixed operator setting.
+- Surrogate screening: once ``screen_start`` points are evaluated, each individual gets
+  ``screen`` candidate trials (each with its own F and CR draw) and only the one that a
+  quadratic model of log fitness (:mod:`pipeline.study.algorithms.surrogate`, fitted on the
+  best evaluations so far) predicts best is evaluated. Candidates are free; evaluations are
+  not, so this local model of the elite's neighbourhood steers the budget to where it pays.
+- Bounds: a trial gene outside [0, 1] is set half-way between its parent's gene and the bound it
+  crossed (the paper's rule): a mean-reverting repair that approaches a bound optimum (Kp = 100)
+  geometrically without piling samples on the bound, as clipping does.
+- Restart on stagnation: when the population's spread (largest per-gene standard deviation)
+  falls below ``restart_spread`` or the best has not improved for ``stall`` generations, every
+  individual but the best is drawn again uniformly, and the adaptation restarts.
+- The core is :class:`JADE` (``ask``/``tell``); its state is a dict of numpy arrays and Python
+  numbers (the generator's state included).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from .surrogate import fit_log_quadratic, predict
+
+
+@dataclass(frozen=True)
+class JADESettings:
+    """Settings of :class:`JADE`.
+
+    Attributes
+    ----------
+    popsize : int — individuals (and trials per generation); 30 fills a 32-lane block
+    p_best : float — share of the population x_pbest is drawn from [-]
+    c : float — learning rate of mu_F and mu_CR [-]
+    mu_f0, mu_cr0 : float — initial mean of F and CR [-]
+    stall : int — generations without improvement of the best that trigger a restart [-]
+    restart_spread : float — population spread (normalised units) that triggers a restart [-]
+    screen : int — candidate trials per individual ranked by the surrogate (1: no screening)
+    screen_start : int — evaluations before the surrogate is used (it needs about as many
+        points as its 78 coefficients in 11 dimensions) [-]
+    fit_points : int — the surrogate is fitted on the best max(fit_points, N / 2) of the N
+        evaluations so far [-]
+    """
+
+    popsize: int = 30
+    p_best: float = 0.2
+    c: float = 0.2
+    mu_f0: float = 0.5
+    mu_cr0: float = 0.9
+    stall: int = 12
+    restart_spread: float = 1e-3
+    screen: int = 20
+    screen_start: int = 90
+    fit_points: int = 100
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+class JADE:
+    """Adaptive differential evolution with surrogate screening on [0, 1]^n (module docstring).
+
+    Parameters
+    ----------
+    n : int — dimension
+    seed : int — seeds the one ``numpy.random.Generator`` every draw comes from
+    settings : JADESettings
+    state : dict, optional — a :attr:`state` to continue from (then ``n`` and ``seed`` are
+        ignored)
+
+    Attributes
+    ----------
+    state : dict — plain, picklable data: population ``x`` (normalised) and fitness ``f``, the
+        archive, mu_F and mu_CR, the stall count, every evaluated point (for the surrogate),
+        the pending trials of the last ``ask`` and the generator's state
+    """
+
+    def __init__(self, n: int, seed: int, settings: JADESettings = JADESettings(),
+                 state: dict | None = None):
+        if settings.popsize < 4:
+            raise ValueError(f"JADE needs a population of at least 4, got {settings.popsize}")
+        self.settings = settings
+        self._rng = np.random.default_rng(np.random.SeedSequence(seed))
+        if state is not None:
+            self.state = state
+            self._rng.bit_generator.state = state["rng"]
+            return
+        self.state = {"n": int(n), "x": None, "f": None, "archive": np.zeros((0, n)),
+                      "mu_f": settings.mu_f0, "mu_cr": settings.mu_cr0, "stall": 0,
+                      "restarts": 0, "refill": False, "pending": None, "pending_fcr": None,
+                      "all_x": np.zeros((0, n)), "all_f": np.zeros(0),
+                      "rng": self._rng.bit_generator.state}
+
+    def ask(self, k: int) -> np.ndarray:
+        """At most ``k`` new points, shape (m, n) in [0, 1]: the initial population (or, after a
+        restart, all but the best again), else one trial per individual."""
+        st, s, rng = self.state, self.settings, self._rng
+        if st["x"] is None or st["refill"]:
+            want = s.popsize if st["x"] is None else s.popsize - 1
+            u = rng.uniform(0.0, 1.0, (min(int(k), want), st["n"]))
+        else:
+            u = self._trials(min(int(k), len(st["x"])))
+        st["pending"], st["rng"] = u, rng.bit_generator.state
+        return u
+
+    def _trials(self, m: int) -> np.ndarray:
+        """current-to-pbest/1/bin trials for individuals 0 .. m - 1, screened by the surrogate."""
+        st, s, rng = self.state, self.settings, self._rng
+        x, f, n = st["x"], st["f"], st["n"]
+        npop = len(x)
+        k = s.screen if len(st["all_f"]) >= s.screen_start else 1
+        parent = np.tile(np.arange(m), k)
+        size = len(parent)
+        cr = np.clip(rng.normal(st["mu_cr"], 0.1, size), 0.0, 1.0)
+        fw = np.zeros(size)
+        bad = np.ones(size, dtype=bool)
+        while bad.any():  # Cauchy(mu_F, 0.1), drawn again where <= 0, truncated at 1
+            fw[bad] = np.minimum(1.0, st["mu_f"] + 0.1 * np.tan(
+                np.pi * (rng.random(int(bad.sum())) - 0.5)))
+            bad = fw <= 0.0
+        n_top = max(1, int(round(s.p_best * npop)))
+        pbest = np.argsort(f, kind="stable")[rng.integers(n_top, size=size)]
+        pool = np.concatenate([x, st["archive"]])
+        r1 = rng.integers(npop - 1, size=size)
+        r1 += r1 >= parent
+        lo, hi = np.minimum(parent, r1), np.maximum(parent, r1)
+        r2 = rng.integers(len(pool) - 2, size=size)
+        r2 += r2 >= lo
+        r2 += r2 >= hi
+        xp = x[parent]
+        v = xp + fw[:, None] * (x[pbest] - xp) + fw[:, None] * (x[r1] - pool[r2])
+        v = np.where(v < 0.0, xp / 2.0, v)
+        v = np.where(v > 1.0, (xp + 1.0) / 2.0, v)
+        cross = rng.random((size, n)) < cr[:, None]
+        cross[np.arange(size), rng.integers(n, size=size)] = True
+        trials = np.where(cross, v, xp)
+        if k > 1:
+            coef = fit_log_quadratic(st["all_x"], st["all_f"], s.fit_points)
+            pick = np.argmin(predict(coef, trials).reshape(k, m), axis=0) * m + np.arange(m)
+            trials, fw, cr = trials[pick], fw[pick], cr[pick]
+        st["pending_fcr"] = (fw, cr)
+        return trials
+
+    def tell(self, fitness: np.ndarray):
+        """Selection and adaptation with the fitness of the last :meth:`ask`'s points."""
+        st, rng = self.state, self._rng
+        u, st["pending"] = st["pending"], None
+        fit = np.asarray(fitness, dtype=float)
+        st["all_x"] = np.concatenate([st["all_x"], u])
+        st["all_f"] = np.concatenate([st["all_f"], fit])
+        if st["x"] is None:
+            st["x"], st["f"] = u.copy(), fit.copy()
+        elif st["refill"]:
+            best = int(np.argmin(st["f"]))
+            st["x"] = np.concatenate([st["x"][best:best + 1], u])
+            st["f"] = np.concatenate([st["f"][best:best + 1], fit])
+            st["refill"] = False
+        else:
+            self._select(u, fit)
+        st["rng"] = rng.bit_generator.state
+
+    def _select(self, u: np.ndarray, fit: np.ndarray):
+        st, s, rng = self.state, self.settings, self._rng
+        x, f = st["x"], st["f"]
+        fw, cr = st["pending_fcr"]
+        best_before = f.min()
+        m = len(fit)
+        win, better = fit <= f[:m], fit < f[:m]
+        archive = np.concatenate([st["archive"], x[:m][better]])
+        if len(archive) > len(x):
+            archive = archive[np.sort(rng.choice(len(archive), len(x), replace=False))]
+        st["archive"] = archive
+        idx = np.flatnonzero(win)
+        x[idx], f[idx] = u[idx], fit[idx]
+        if better.any():
+            sf, scr = fw[better], cr[better]
+            st["mu_cr"] = float((1 - s.c) * st["mu_cr"] + s.c * scr.mean())
+            st["mu_f"] = float((1 - s.c) * st["mu_f"] + s.c * (sf ** 2).sum() / sf.sum())
+        st["stall"] = 0 if f.min() < best_before else st["stall"] + 1
+        if st["stall"] >= s.stall or x.std(axis=0).max() < s.restart_spread:
+            st["restarts"] += 1
+            st["refill"] = True
+            st["mu_f"], st["mu_cr"], st["stall"] = s.mu_f0, s.mu_cr0, 0
+            st["archive"] = np.zeros((0, st["n"]))
+
+
+def run(exp, controller: str, seed: int, fitness, *, run_key: str = "", checkpoint=None,
+        resume: bool = False, stop_after: int | None = None, progress=None,
+        settings: JADESettings = JADESettings()):
+    """One JADE run of ``exp`` for ``controller`` and ``seed`` within the experiment's budget;
+    the arguments and the result are those of
+    :func:`pipeline.study.algorithms.driver.run_ask_tell`."""
+    from .driver import run_ask_tell
+
+    def make_core(n, seed, state):
+        return JADE(n, seed, settings, state)
+
+    return run_ask_tell(exp, controller, seed, fitness, "jade", make_core, run_key=run_key,
+                        checkpoint=checkpoint, resume=resume, stop_after=stop_after,
+                        progress=progress)
