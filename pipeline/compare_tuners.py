@@ -205,7 +205,8 @@ def summary(table: pd.DataFrame, checkpoints=CHECKPOINTS, reference: str = REFER
     """Median / best / worst after each checkpoint, wall time per run, and the Mann-Whitney U
     p-value against ``reference`` (the thesis GA), per controller."""
     blocks = []
-    wall = table.groupby(["algorithm", "controller", "seed"], sort=False)["wall_s"].first()
+    wall = (table.groupby(["algorithm", "controller", "seed"])["wall_s"].first()
+            .groupby(level=["algorithm", "controller"]).mean())
     for controller in table["controller"].unique():
         rows = []
         for n in checkpoints:
@@ -218,7 +219,7 @@ def summary(table: pd.DataFrame, checkpoints=CHECKPOINTS, reference: str = REFER
                 rows.append({"evals": n, "algorithm": algo, "median": np.median(v),
                              "best": v.min(), "worst": v.max(), "seeds": len(v),
                              f"p_vs_{reference}": p,
-                             "wall_s/run": wall.loc[algo, controller].mean()})
+                             "wall_s/run": wall.loc[(algo, controller)]})
         blocks.append(f"{controller}:\n" + pd.DataFrame(rows).to_string(
             index=False, float_format=lambda v: f"{v:.4g}"))
     return "\n\n".join(blocks)
@@ -226,7 +227,9 @@ def summary(table: pd.DataFrame, checkpoints=CHECKPOINTS, reference: str = REFER
 
 def convergence_figure(table: pd.DataFrame, path: str | Path, metric: str = "itae") -> Path:
     """Median and interquartile band (over the seeds) of the best fitness against the number of
-    evaluations, one panel per controller, one colour per algorithm; log fitness axis."""
+    evaluations, one panel per controller, one colour per algorithm; log fitness axis, limited
+    to the range after the first 10 % of the evaluations (before that, divergence penalties of
+    1e9 and more would flatten every curve)."""
     from .figures import _save, colours, plt
 
     ctrls = list(table["controller"].unique())
@@ -234,6 +237,7 @@ def convergence_figure(table: pd.DataFrame, path: str | Path, metric: str = "ita
     col = colours(algos)
     fig, axes = plt.subplots(1, len(ctrls), figsize=(5.6 * len(ctrls), 4.2), squeeze=False)
     for ax, controller in zip(axes[0], ctrls, strict=True):
+        lo, hi = np.inf, 0.0
         for algo in algos:
             t = table[(table["controller"] == controller) & (table["algorithm"] == algo)]
             # a run that spent fewer evaluations keeps its final best up to the longest run
@@ -242,11 +246,14 @@ def convergence_figure(table: pd.DataFrame, path: str | Path, metric: str = "ita
             ax.fill_between(q.index, q[0.25], q[0.75], color=col[algo], alpha=0.25, lw=0)
             ax.plot(q.index, q[0.5], color=col[algo], lw=1.6,
                     label=f"{algo} (median, {wide.shape[1]} seeds)")
+            late = q[q.index >= 0.1 * q.index.max()]
+            lo, hi = min(lo, late[0.25].min()), max(hi, late[0.75].max())
         ax.set_yscale("log")
-        ax.set_xlabel("evaluations [-]")
-        ax.set_ylabel(f"best fitness so far ({metric}, sum over scenarios) [m s²]"
-                      if metric == "itae" else f"best fitness so far ({metric})")
-        ax.set_title(f"{controller}: median and interquartile band")
+        if 0 < lo <= hi:
+            ax.set_ylim(lo / 1.2, hi * 1.2)
+        ax.set_xlabel("evaluations (gene vectors through the fitness) [-]")
+        ax.set_ylabel(f"best fitness so far: {metric.upper()} summed over the scenarios")
+        ax.set_title(f"{controller}: median and interquartile band over the seeds")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
     fig.tight_layout()
