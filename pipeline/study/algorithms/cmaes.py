@@ -27,6 +27,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from .bounds import flips, reflect
+from .driver import ask_tell_runner, core_generator
 
 
 @dataclass(frozen=True)
@@ -99,10 +100,9 @@ class CMAES:
     def __init__(self, n: int, seed: int, settings: CMAESSettings = CMAESSettings(),
                  state: dict | None = None):
         self.settings = settings
-        self._rng = np.random.default_rng(np.random.SeedSequence(seed))
+        self._rng = core_generator(seed, state)
         if state is not None:
             self.state = state
-            self._rng.bit_generator.state = state["rng"]
             return
         self.state = {"n": int(n), "restarts": 0, "rng": None, "pending": None}
         self._start(settings.popsize)
@@ -198,17 +198,7 @@ class CMAES:
         st["C"], st["B"], st["D"] = C, B, np.sqrt(np.maximum(d2, 1e-300))
 
 
-def run(exp, controller: str, seed: int, fitness, *, run_key: str = "", checkpoint=None,
-        resume: bool = False, stop_after: int | None = None, progress=None,
-        settings: CMAESSettings = CMAESSettings()):
-    """One CMA-ES run of ``exp`` for ``controller`` and ``seed`` within the experiment's budget
-    (``ga.population * ga.generations`` evaluations); the arguments and the result are those of
-    :func:`pipeline.study.algorithms.driver.run_ask_tell`."""
-    from .driver import run_ask_tell
 
-    def make_core(n, seed, state):
-        return CMAES(n, seed, settings, state)
-
-    return run_ask_tell(exp, controller, seed, fitness, "cmaes", make_core, run_key=run_key,
-                        checkpoint=checkpoint, resume=resume, stop_after=stop_after,
-                        progress=progress)
+# One run of the algorithm within the experiment's budget: the contract's
+# run(exp, controller, seed, fitness, *, run_key, checkpoint, resume, stop_after, progress)
+run = ask_tell_runner("cmaes", CMAES, CMAESSettings())

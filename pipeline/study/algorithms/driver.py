@@ -25,6 +25,15 @@ from ._runstate import RunState, load_checkpoint, save_checkpoint
 from .bounds import to_genes
 
 
+def core_generator(seed: int, state: dict | None = None) -> np.random.Generator:
+    """A core's one generator: from ``seed`` (through a ``SeedSequence``), or continuing
+    ``state["rng"]`` (its ``bit_generator.state``) when a core is rebuilt from a checkpoint."""
+    rng = np.random.default_rng(np.random.SeedSequence(seed))
+    if state is not None:
+        rng.bit_generator.state = state["rng"]
+    return rng
+
+
 def budget(exp: Experiment) -> int:
     """Evaluations one run may spend: ``ga.population * ga.generations`` (900 for the thesis)."""
     return exp.ga.population * exp.ga.generations
@@ -113,3 +122,26 @@ def run_ask_tell(exp: Experiment, controller: str, seed: int, fitness, algorithm
             progress.update(1)
             progress.set_postfix_str(f"best {state.best_fitness:.4g}")
     return state
+
+
+def ask_tell_runner(algorithm: str, core_class, default_settings):
+    """The contract's ``run`` function for a core class ``core_class(n, seed, settings,
+    state)``: :func:`run_ask_tell` with the core built from ``settings`` (keyword, default
+    ``default_settings``)."""
+
+    def run(exp: Experiment, controller: str, seed: int, fitness, *, run_key: str = "",
+            checkpoint: str | Path | None = None, resume: bool = False,
+            stop_after: int | None = None, progress=None,
+            settings=default_settings) -> RunState:
+        def make_core(n, seed, state):
+            return core_class(n, seed, settings, state)
+
+        return run_ask_tell(exp, controller, seed, fitness, algorithm, make_core,
+                            run_key=run_key, checkpoint=checkpoint, resume=resume,
+                            stop_after=stop_after, progress=progress)
+
+    run.__doc__ = (f"One {algorithm} run of ``exp`` for ``controller`` and ``seed`` within the "
+                   "experiment's budget; the arguments and the result are those of "
+                   ":func:`pipeline.study.algorithms.driver.run_ask_tell`, plus ``settings`` "
+                   f"(default {default_settings!r}).")
+    return run

@@ -32,6 +32,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from .driver import ask_tell_runner, core_generator
 from .surrogate import fit_log_quadratic, predict
 
 
@@ -92,10 +93,9 @@ class JADE:
         if settings.popsize < 4:
             raise ValueError(f"JADE needs a population of at least 4, got {settings.popsize}")
         self.settings = settings
-        self._rng = np.random.default_rng(np.random.SeedSequence(seed))
+        self._rng = core_generator(seed, state)
         if state is not None:
             self.state = state
-            self._rng.bit_generator.state = state["rng"]
             return
         self.state = {"n": int(n), "x": None, "f": None, "archive": np.zeros((0, n)),
                       "mu_f": settings.mu_f0, "mu_cr": settings.mu_cr0, "stall": 0,
@@ -196,17 +196,7 @@ class JADE:
             st["archive"] = np.zeros((0, st["n"]))
 
 
-def run(exp, controller: str, seed: int, fitness, *, run_key: str = "", checkpoint=None,
-        resume: bool = False, stop_after: int | None = None, progress=None,
-        settings: JADESettings = JADESettings()):
-    """One JADE run of ``exp`` for ``controller`` and ``seed`` within the experiment's budget;
-    the arguments and the result are those of
-    :func:`pipeline.study.algorithms.driver.run_ask_tell`."""
-    from .driver import run_ask_tell
 
-    def make_core(n, seed, state):
-        return JADE(n, seed, settings, state)
-
-    return run_ask_tell(exp, controller, seed, fitness, "jade", make_core, run_key=run_key,
-                        checkpoint=checkpoint, resume=resume, stop_after=stop_after,
-                        progress=progress)
+# One run of the algorithm within the experiment's budget: the contract's
+# run(exp, controller, seed, fitness, *, run_key, checkpoint, resume, stop_after, progress)
+run = ask_tell_runner("jade", JADE, JADESettings())
