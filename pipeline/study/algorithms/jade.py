@@ -53,6 +53,12 @@ class JADESettings:
         points as its 78 coefficients in 11 dimensions) [-]
     fit_points : int — the surrogate is fitted on the best max(fit_points, N / 2) of the N
         evaluations so far [-]
+
+    The defaults were picked on the thesis AFSMC fitness (900 evaluations, seeds 1-20): against
+    the paper's p_best = 0.1, c = 0.1, mu_CR = 0.5 and no screening (median best 0.61, seeds
+    1-10), mu_CR = 0.9 and p_best = 0.2 gave 0.54 and screening 20 candidates 0.48; changing
+    p_best, c, the population (20, 24), screen (3 to 40) or the surrogate's points moved the
+    20-seed median by at most 0.01, within the seed-to-seed noise.
     """
 
     popsize: int = 30
