@@ -1,24 +1,20 @@
-"""Compare the built-in tuning algorithms on one experiment's fitness and budget.
+"""Compare the built-in tuning algorithms on one experiment's fitness and budget (the library
+behind ``twmr compare-tuners``; see :mod:`pipeline.cli.compare_tuners`).
 
-Runs every algorithm of :data:`ALGORITHMS` ("ga" is the thesis GA, :func:`pipeline.ga.run_ga`)
-for every controller and seed of the experiment, on the fitness ``twmr tune`` uses (the
-experiment's aggregate over ``exp.fitness_scenarios()`` through the fast kernel), with the
-budget ``ga.population * ga.generations`` evaluations (900 for the thesis), and writes under
-OUT/<experiment>/:
+:func:`compare_tuners` runs every algorithm of the registry
+(:data:`pipeline.study.algorithms.ALGORITHMS`; "ga" is the thesis GA) for every controller and
+seed of the experiment, on the fitness ``twmr tune`` uses (the experiment's aggregate over its
+fitness scenarios through the fast kernel), each run with the budget
+``ga.population * ga.generations`` evaluations (900 for the thesis), and writes under OUT/:
 
   tuners.parquet   one row per run and evaluation count: algorithm, controller, seed, n_evals
                    (1 .. the evaluations the run spent), best (the best fitness among the first
                    n_evals evaluations), wall_s (the run's wall time [s])
-  tuners.png       the convergence figure: median and interquartile band of the best fitness
-                   over the seeds against the evaluations, one panel per controller
+  tuners.png       the convergence figure (:mod:`pipeline.report.figures.tuners`)
 
-and prints, per controller, the median, best and worst of the best fitness after 300, 600 and
-900 evaluations (a run that spent fewer counts with its final best), each algorithm's wall time
-per run, and the two-sided Mann-Whitney U test of each algorithm against the thesis GA.
-
-examples:
-  twmr compare-tuners --config experiments/thesis.toml --seeds 1..10
-  twmr compare-tuners --config experiments/thesis.toml --seeds 1 2 3 --algorithms ga cmaes
+:func:`summary_table` gives, per controller, the median, best and worst of the best fitness
+after 300, 600 and 900 evaluations, each algorithm's wall time per run, and the two-sided
+Mann-Whitney U test of each algorithm against the thesis GA; :func:`summary` is its text.
 """
 
 from __future__ import annotations
@@ -31,41 +27,17 @@ import pandas as pd
 
 from twmr_core import pack_scenarios
 
-from .config import Experiment, load_experiment
+from .config import Experiment
 from .errors import UserError
-from .ga import ExperimentFitness, run_ga
-from .parallel import BACKENDS, BatchEvaluator
+from .parallel import BatchEvaluator
+from .report.figures.tuners import convergence_figure
 from .storage import provenance, write_table
-from .study.algorithms import cmaes, jade
+from .study.algorithms import ALGORITHMS, get_algorithm
+from .study.algorithms.driver import budget
+from .study.objective import ExperimentFitness, fitness_scenarios
 
-# The built-in algorithms, the thesis GA first (the reference of the tests). When the algorithm
-# registry (pipeline.study.algorithms.ALGORITHMS) lands, this becomes that registry.
-ALGORITHMS = {"ga": run_ga, "cmaes": cmaes.run, "jade": jade.run}
-REFERENCE = "ga"
-CHECKPOINTS = (300, 600, 900)
-TUNERS_COLUMNS = ("algorithm", "controller", "seed", "n_evals", "best", "wall_s")
-
-
-def parse_seeds(items) -> list:
-    """Seeds from the command line: integers and inclusive ranges ``A..B``, e.g. ``1..10``."""
-    out = []
-    for item in items:
-        for part in str(item).split(","):
-            if ".." in part:
-                a, b = part.split("..", 1)
-                try:
-                    lo, hi = int(a), int(b)
-                except ValueError:
-                    raise UserError(f"--seeds: {part!r} is not a range A..B of integers") from None
-                if hi < lo:
-                    raise UserError(f"--seeds: empty range {part!r}")
-                out.extend(range(lo, hi + 1))
-            elif part:
-                try:
-                    out.append(int(part))
-                except ValueError:
-                    raise UserError(f"--seeds: {part!r} is not an integer") from None
-    return out
+REFERENCE = "ga"  # the thesis GA: the reference of the tests
+TUNERS_COLUMNS = ("algorithm", "controller", "seed", "budget", "n_evals", "best", "wall_s")
 
 
 # --------------------------------------------------------------------------------------------
@@ -139,38 +111,64 @@ def mann_whitney_u(x, y) -> tuple:
 # --------------------------------------------------------------------------------------------
 
 
-def best_so_far(algorithm: str, controller: str, seed: int, res) -> pd.DataFrame:
+def with_budget(exp: Experiment, budget: int | None) -> Experiment:
+    """``exp`` with a budget of ``budget`` evaluations per run (None: its own,
+    ``ga.population * ga.generations``): ``ga.generations`` becomes ``budget / ga.population``,
+    which sets the budget of every algorithm (the GA's generations, the others' evaluations).
+
+    Raises
+    ------
+    UserError — ``budget`` is not a positive multiple of ``ga.population``
+    """
+    if budget is None:
+        return exp
+    pop = exp.ga.population
+    if budget <= 0 or budget % pop:
+        raise UserError(f"--budget {budget}: must be a positive multiple of the population "
+                        f"({pop}), e.g. {pop * exp.ga.generations}")
+    return exp.with_overrides(ga={**exp.to_dict()["ga"], "generations": budget // pop})
+
+
+def best_so_far(algorithm: str, controller: str, seed: int, res, n_max: int) -> pd.DataFrame:
     """One run's rows of ``tuners.parquet``: the best fitness after every evaluation count."""
     fit = res.evaluations()[2]
     return pd.DataFrame({"algorithm": algorithm, "controller": controller,
-                         "seed": np.int64(seed), "n_evals": np.arange(1, len(fit) + 1),
+                         "seed": np.int64(seed), "budget": np.int64(n_max),
+                         "n_evals": np.arange(1, len(fit) + 1),
                          "best": np.minimum.accumulate(fit), "wall_s": float(res.wall_s)})
 
 
-def compare_tuners(exp: Experiment, out: str | Path = "results", *, algorithms=None,
+def compare_tuners(exp: Experiment, out: str | Path = "results/tuners", *, algorithms=None,
                    n_jobs: int = 2, backend: str = "threading",
                    scheduler: str | None = None) -> pd.DataFrame:
     """Run every algorithm on every controller and seed of ``exp``; write tuners.parquet and
-    tuners.png under ``out/<name>/``.
+    tuners.png into the folder ``out``.
 
     Parameters
     ----------
-    exp : Experiment — controllers, seeds, fitness and budget of the comparison
-    out : path — results root
-    algorithms : sequence of str, optional — names in :data:`ALGORITHMS` (default: all)
+    exp : Experiment — controllers, seeds, fitness and budget (``ga.population *
+        ga.generations`` evaluations per run, see :func:`with_budget`) of the comparison
+    out : path — the folder of the two files (made if missing)
+    algorithms : sequence of str, optional — names in the registry :data:`ALGORITHMS`
+        (default: all)
     n_jobs, backend, scheduler : how each batch is split (see pipeline.parallel); the results
         do not depend on them
 
     Returns
     -------
     DataFrame — the tuners table (:data:`TUNERS_COLUMNS`)
+
+    Raises
+    ------
+    UserError — an unknown algorithm (the message names the allowed ones)
     """
-    names = list(ALGORITHMS) if algorithms is None else list(algorithms)
-    unknown = [a for a in names if a not in ALGORITHMS]
-    if unknown:
-        raise UserError(f"unknown algorithm {', '.join(unknown)}; choose from "
-                        f"{', '.join(ALGORITHMS)}")
-    packed = pack_scenarios(exp.fitness_scenarios(), exp.nominal)
+    names = list(ALGORITHMS) if algorithms is None else list(dict.fromkeys(algorithms))
+    try:
+        runs = {name: get_algorithm(name) for name in names}
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    n_max = budget(exp)
+    packed = pack_scenarios(fitness_scenarios(exp), exp.nominal)
     parts = []
     for controller in exp.controllers:
         with BatchEvaluator(controller, packed, exp.nominal, exp.options, n_jobs=n_jobs,
@@ -180,18 +178,24 @@ def compare_tuners(exp: Experiment, out: str | Path = "results", *, algorithms=N
             fitness(exp.bounds_array(controller).mean(axis=1)[None, :])
             # seed-major, so that a change of the machine's load hits every algorithm alike
             for seed in exp.seeds:
-                for name in names:
-                    res = ALGORITHMS[name](exp, controller, seed, fitness)
-                    parts.append(best_so_far(name, controller, seed, res))
+                for name, run in runs.items():
+                    res = run(exp, controller, seed, fitness)
+                    parts.append(best_so_far(name, controller, seed, res, n_max))
     table = pd.concat(parts, ignore_index=True)[list(TUNERS_COLUMNS)]
-    out_dir = Path(out) / exp.name
+    out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
     write_table(table, out_dir / "tuners.parquet",
                 provenance(exp.to_dict(), experiment=exp.name, config_hash=exp.config_hash(),
-                           table="tuners", algorithms=names,
+                           table="tuners", algorithms=names, budget=n_max,
                            execution={"n_jobs": n_jobs, "backend": backend}))
     convergence_figure(table, out_dir / "tuners.png", exp.fitness.metric)
     return table
+
+
+def checkpoints(n_max: int) -> tuple:
+    """The evaluation counts the summary reports: a third, two thirds and all of the budget
+    (300, 600, 900 for the thesis)."""
+    return (round(n_max / 3), round(2 * n_max / 3), int(n_max))
 
 
 def best_at(table: pd.DataFrame, n_evals: int) -> pd.DataFrame:
@@ -201,101 +205,44 @@ def best_at(table: pd.DataFrame, n_evals: int) -> pd.DataFrame:
     return t.groupby(["algorithm", "controller", "seed"], sort=False)["best"].min().reset_index()
 
 
-def summary(table: pd.DataFrame, checkpoints=CHECKPOINTS, reference: str = REFERENCE) -> str:
-    """Median / best / worst after each checkpoint, wall time per run, and the Mann-Whitney U
-    p-value against ``reference`` (the thesis GA), per controller."""
-    blocks = []
+def summary_table(table: pd.DataFrame, reference: str = REFERENCE) -> pd.DataFrame:
+    """Per controller and :func:`checkpoints` of the budget: each algorithm's median, best and
+    worst best fitness over the seeds, the number of seeds, the two-sided Mann-Whitney U p-value
+    against ``reference`` (the thesis GA; NaN for itself) and the mean wall time per run [s].
+
+    Parameters
+    ----------
+    table : DataFrame — a tuners table (:data:`TUNERS_COLUMNS`)
+    reference : str — the algorithm the others are tested against
+
+    Returns
+    -------
+    DataFrame — columns controller, evals, algorithm, median, best, worst, seeds,
+    p_vs_<reference>, wall_s/run
+    """
+    rows = []
     wall = (table.groupby(["algorithm", "controller", "seed"])["wall_s"].first()
             .groupby(level=["algorithm", "controller"]).mean())
     for controller in table["controller"].unique():
-        rows = []
-        for n in checkpoints:
-            b = best_at(table[table["controller"] == controller], n)
+        sub = table[table["controller"] == controller]
+        for n in checkpoints(int(sub["budget"].max())):
+            b = best_at(sub, n)
             ref = b.loc[b["algorithm"] == reference, "best"].to_numpy()
             for algo in b["algorithm"].unique():
                 v = b.loc[b["algorithm"] == algo, "best"].to_numpy()
                 p = (mann_whitney_u(v, ref)[1] if algo != reference and len(ref) and len(v)
                      else np.nan)
-                rows.append({"evals": n, "algorithm": algo, "median": np.median(v),
-                             "best": v.min(), "worst": v.max(), "seeds": len(v),
+                rows.append({"controller": controller, "evals": n, "algorithm": algo,
+                             "median": float(np.median(v)), "best": float(v.min()),
+                             "worst": float(v.max()), "seeds": len(v),
                              f"p_vs_{reference}": p,
-                             "wall_s/run": wall.loc[(algo, controller)]})
-        blocks.append(f"{controller}:\n" + pd.DataFrame(rows).to_string(
-            index=False, float_format=lambda v: f"{v:.4g}"))
-    return "\n\n".join(blocks)
+                             "wall_s/run": float(wall.loc[(algo, controller)])})
+    return pd.DataFrame(rows)
 
 
-def convergence_figure(table: pd.DataFrame, path: str | Path, metric: str = "itae") -> Path:
-    """Median and interquartile band (over the seeds) of the best fitness against the number of
-    evaluations, one panel per controller, one colour per algorithm; log fitness axis, limited
-    to the range after the first 10 % of the evaluations (before that, divergence penalties of
-    1e9 and more would flatten every curve)."""
-    from .figures import _save, colours, plt
-
-    ctrls = list(table["controller"].unique())
-    algos = list(table["algorithm"].unique())
-    col = colours(algos)
-    fig, axes = plt.subplots(1, len(ctrls), figsize=(5.6 * len(ctrls), 4.2), squeeze=False)
-    for ax, controller in zip(axes[0], ctrls, strict=True):
-        lo, hi = np.inf, 0.0
-        for algo in algos:
-            t = table[(table["controller"] == controller) & (table["algorithm"] == algo)]
-            # a run that spent fewer evaluations keeps its final best up to the longest run
-            wide = t.pivot(index="n_evals", columns="seed", values="best").ffill()
-            q = wide.quantile([0.25, 0.5, 0.75], axis=1).T
-            ax.fill_between(q.index, q[0.25], q[0.75], color=col[algo], alpha=0.25, lw=0)
-            ax.plot(q.index, q[0.5], color=col[algo], lw=1.6,
-                    label=f"{algo} (median, {wide.shape[1]} seeds)")
-            late = q[q.index >= 0.1 * q.index.max()]
-            lo, hi = min(lo, late[0.25].min()), max(hi, late[0.75].max())
-        ax.set_yscale("log")
-        if 0 < lo <= hi:
-            ax.set_ylim(lo / 1.2, hi * 1.2)
-        ax.set_xlabel("evaluations (gene vectors through the fitness) [-]")
-        ax.set_ylabel(f"best fitness so far: {metric.upper()} summed over the scenarios")
-        ax.set_title(f"{controller}: median and interquartile band over the seeds")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    return _save(fig, path)
-
-
-# --------------------------------------------------------------------------------------------
-# CLI
-# --------------------------------------------------------------------------------------------
-
-
-def add_arguments(p):
-    p.add_argument("--config", required=True, help="experiment TOML file (see experiments/)")
-    p.add_argument("--out", default="results",
-                   help="results root; the table goes to OUT/<experiment>/ (default: results)")
-    p.add_argument("--seeds", nargs="+", metavar="SEED",
-                   help="seeds, e.g. 1..10 or 1 2 3 (default: the experiment's)")
-    p.add_argument("--controllers", nargs="+", metavar="NAME",
-                   help="override the experiment's controllers")
-    p.add_argument("--algorithms", nargs="+", metavar="NAME",
-                   help=f"algorithms to compare (default: all of {', '.join(ALGORITHMS)})")
-    p.add_argument("--n-jobs", type=int, default=2, help="parallel workers (default: 2)")
-    p.add_argument("--backend", default="threading", choices=BACKENDS,
-                   help="how each batch is split over --n-jobs workers (default: threading)")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="dask.distributed scheduler address, with --backend dask")
-
-
-def run(args) -> int:
-    exp = load_experiment(args.config)
-    overrides = {}
-    if args.seeds is not None:
-        overrides["seeds"] = parse_seeds(args.seeds)
-    if args.controllers is not None:
-        overrides["controllers"] = args.controllers
-    if overrides:
-        exp = exp.with_overrides(**overrides)
-    table = compare_tuners(exp, args.out, algorithms=args.algorithms, n_jobs=args.n_jobs,
-                           backend=args.backend, scheduler=args.scheduler)
-    print(f"experiment {exp.name}: budget {exp.ga.population * exp.ga.generations} "
-          f"evaluations per run, seeds {', '.join(map(str, exp.seeds))}")
-    print(summary(table))
-    out_dir = Path(args.out) / exp.name
-    print(f"table: {out_dir / 'tuners.parquet'}\nfigure: {out_dir / 'tuners.png'}")
-    return 0
+def summary(table: pd.DataFrame, reference: str = REFERENCE) -> str:
+    """:func:`summary_table` as text, one block per controller."""
+    st = summary_table(table, reference)
+    return "\n\n".join(f"{c}:\n" + part.drop(columns="controller").to_string(
+        index=False, float_format=lambda v: f"{v:.4g}")
+        for c, part in st.groupby("controller", sort=False))

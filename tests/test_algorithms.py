@@ -8,21 +8,23 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from pipeline.cli.compare_tuners import parse_seeds
 from pipeline.compare_tuners import (
-    ALGORITHMS,
     TUNERS_COLUMNS,
     best_at,
+    checkpoints,
     compare_tuners,
     mann_whitney_u,
-    parse_seeds,
     summary,
+    summary_table,
+    with_budget,
 )
 from pipeline.config import experiment_from_dict
 from pipeline.errors import UserError
-from pipeline.ga import ExperimentFitness
 from pipeline.parallel import BatchEvaluator
-from pipeline.study.algorithms import cmaes, jade
-from pipeline.study.algorithms._runstate import load_checkpoint
+from pipeline.study.algorithms import ALGORITHMS, cmaes, get_algorithm, jade
+from pipeline.study.objective import ExperimentFitness, fitness_scenarios
+from pipeline.study.state import load_checkpoint
 from pipeline.study.algorithms.bounds import reflect, to_genes
 from pipeline.study.algorithms.driver import budget
 from pipeline.study.algorithms.surrogate import fit_log_quadratic, predict
@@ -35,10 +37,17 @@ SMALL = {"ga": {"population": 30, "generations": 4}, "controllers": ["afsmc"],
 RUNS = {"cmaes": cmaes.run, "jade": jade.run}
 
 
+def test_the_registry_serves_the_ask_tell_tuners():
+    assert {"ga", "cmaes", "jade"} <= set(ALGORITHMS)
+    with pytest.raises(ValueError, match="unknown algorithm 'nope'; choose one of ga, cmaes, "
+                                         "jade"):
+        get_algorithm("nope")
+
+
 @pytest.fixture(scope="module")
 def small():
     exp = experiment_from_dict(SMALL, "small.toml")
-    return exp, pack_scenarios(exp.fitness_scenarios(), exp.nominal)
+    return exp, pack_scenarios(fitness_scenarios(exp), exp.nominal)
 
 
 def _run(exp, packed, algo, seed=4, n_jobs=1, backend="threading", **kw):
@@ -195,8 +204,19 @@ def test_mann_whitney_exact_matches_the_enumeration():
 
 def test_parse_seeds():
     assert parse_seeds(["1..4", "7"]) == [1, 2, 3, 4, 7]
-    with pytest.raises(UserError):
-        parse_seeds(["3..1"])
+    assert parse_seeds(["1..3,9", "11"]) == [1, 2, 3, 9, 11]
+    for bad in (["3..1"], ["a..2"], ["x"]):
+        with pytest.raises(UserError):
+            parse_seeds(bad)
+
+
+def test_budget_override_sets_the_generations_and_refuses_a_non_multiple():
+    exp = experiment_from_dict(SMALL, "small.toml")
+    assert budget(with_budget(exp, 300)) == 300 and with_budget(exp, 300).ga.generations == 10
+    assert with_budget(exp, None) is exp
+    with pytest.raises(UserError, match="multiple of the population"):
+        with_budget(exp, 301)
+    assert checkpoints(900) == (300, 600, 900)
 
 
 def test_compare_tuners_writes_the_table_with_the_right_shape(tmp_path):
@@ -206,10 +226,10 @@ def test_compare_tuners_writes_the_table_with_the_right_shape(tmp_path):
                            "T": 0.2}]}
     exp = experiment_from_dict(tiny, "tiny.toml")
     table = compare_tuners(exp, tmp_path)
-    on_disk = pd.read_parquet(tmp_path / exp.name / "tuners.parquet")
+    on_disk = pd.read_parquet(tmp_path / "tuners.parquet")
     pd.testing.assert_frame_equal(on_disk, table)
-    assert tuple(table.columns) == TUNERS_COLUMNS
-    assert (tmp_path / exp.name / "tuners.png").stat().st_size > 0
+    assert tuple(table.columns) == TUNERS_COLUMNS and (table["budget"] == 18).all()
+    assert (tmp_path / "tuners.png").stat().st_size > 0
     runs = table.groupby(["algorithm", "seed"])
     assert set(table["algorithm"]) == set(ALGORITHMS) and runs.ngroups == 2 * len(ALGORITHMS)
     assert (runs["n_evals"].max() <= 18).all()
@@ -217,7 +237,11 @@ def test_compare_tuners_writes_the_table_with_the_right_shape(tmp_path):
     assert runs["best"].apply(lambda b: (np.diff(b.to_numpy()) <= 0).all()).all()
     at = best_at(table, 6)
     assert len(at) == 2 * len(ALGORITHMS)
-    text = summary(table, checkpoints=(6, 18))
+    st = summary_table(table)
+    assert list(st["evals"].unique()) == [6, 12, 18] and len(st) == 3 * len(ALGORITHMS)
+    assert st.loc[st["algorithm"] == "ga", "p_vs_ga"].isna().all()
+    assert st.loc[st["algorithm"] != "ga", "p_vs_ga"].between(0, 1).all()
+    text = summary(table)
     assert "p_vs_ga" in text and "jade" in text
-    with pytest.raises(UserError, match="unknown algorithm nope; choose from ga"):
+    with pytest.raises(UserError, match="unknown algorithm 'nope'; choose one of ga"):
         compare_tuners(exp, tmp_path, algorithms=["nope"])

@@ -23,6 +23,8 @@ COMMANDS = {
     "tune": ("pipeline.cli.tune", "tune controller gains with the GA over an experiment file"),
     "report": ("pipeline.report.command", "build report/ (tables, figures) from results/"),
     "robustness": ("pipeline.cli.robustness", "Monte Carlo robustness of tuned gains"),
+    "compare-tuners": ("pipeline.cli.compare_tuners",
+                       "run every built-in tuning algorithm on one fitness and budget, compare"),
     "bench": ("pipeline.bench", "performance benchmark of the simulator and the GA"),
 }
 

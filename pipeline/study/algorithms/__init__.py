@@ -35,6 +35,8 @@ def _lazy(module: str):
 
 ALGORITHMS: dict = {
     "ga": _lazy("ga"),  # the thesis's genetic algorithm (SPEC §9), the default
+    "cmaes": _lazy("cmaes"),  # active CMA-ES with IPOP restarts
+    "jade": _lazy("jade"),  # adaptive differential evolution with surrogate screening
 }
 
 

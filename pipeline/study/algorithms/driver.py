@@ -16,12 +16,18 @@ import time
 from pathlib import Path
 
 import numpy as np
-from deap import creator, tools
+from deap import tools
 
-from pipeline.config import Experiment
-from pipeline.ga import LOG_FIELDS
-
-from ._runstate import RunState, load_checkpoint, save_checkpoint
+from ...config import Experiment
+from ..state import (
+    Individual,
+    RunState,
+    evaluate_individuals,
+    load_checkpoint,
+    new_logbook,
+    record_generation,
+    save_checkpoint,
+)
 from .bounds import to_genes
 
 
@@ -39,13 +45,6 @@ def budget(exp: Experiment) -> int:
     return exp.ga.population * exp.ga.generations
 
 
-def _record(state: RunState, gen: int, fit: np.ndarray, penalty: float):
-    state.logbook.record(gen=gen, nevals=len(fit), min=float(fit.min()),
-                         median=float(np.median(fit)), mean=float(fit.mean()),
-                         std=float(fit.std()), max=float(fit.max()), best=state.best_fitness,
-                         n_penalized=int((fit >= penalty).sum()))
-
-
 def run_ask_tell(exp: Experiment, controller: str, seed: int, fitness, algorithm: str,
                  make_core, *, run_key: str = "", checkpoint: str | Path | None = None,
                  resume: bool = False, stop_after: int | None = None,
@@ -61,7 +60,8 @@ def run_ask_tell(exp: Experiment, controller: str, seed: int, fitness, algorithm
         per generation with the whole generation
     algorithm : str — the algorithm's name, stored in the state and checked on resume
     make_core : callable — (n_genes, seed, state or None) -> core (module docstring)
-    run_key, checkpoint, resume, stop_after, progress : as :func:`pipeline.ga.run_ga`
+    run_key, checkpoint, resume, stop_after, progress : as
+        :func:`pipeline.study.algorithms.ga.run`
         (``stop_after`` counts generations from 0, the first batch)
 
     Returns
@@ -89,26 +89,21 @@ def run_ask_tell(exp: Experiment, controller: str, seed: int, fitness, algorithm
     else:
         core = make_core(len(bounds), seed, None)
         hof = tools.HallOfFame(max(1, exp.ga.elite))
-        logbook = tools.Logbook()
-        logbook.header = LOG_FIELDS
-        state = RunState(controller, seed, run_key, -1, [], hof, logbook, [], [], [], [], (),
-                         {}, 0.0, False, algo_state=core.state, algorithm=algorithm)
+        state = RunState(controller, seed, run_key, -1, [], hof, new_logbook(), [], [], [], [],
+                         (), {}, 0.0, False, algo_state=core.state, algorithm=algorithm)
         wall0 = 0.0
 
     while state.n_evaluations < n_max:
         if stop_after is not None and state.gen >= stop_after:
             return state
-        genes = to_genes(core.ask(n_max - state.n_evaluations), bounds)
-        fit, div = fitness(genes)
-        fit, div = np.asarray(fit, dtype=float), np.asarray(div, dtype=bool)
+        pop = [Individual(row) for row in
+               to_genes(core.ask(n_max - state.n_evaluations), bounds).tolist()]
+        genes, fit, div = evaluate_individuals(fitness, pop)
         core.tell(fit)
-        pop = [creator.TwmrIndividual(row) for row in genes.tolist()]
-        for ind, f in zip(pop, fit.tolist(), strict=True):
-            ind.fitness.values = (f,)
         state.gen += 1
         state.population = pop
         state.hof.update(pop)
-        _record(state, state.gen, fit, exp.options.penalty)
+        record_generation(state.logbook, state.gen, len(pop), pop, state.hof)
         state.eval_gen.append(state.gen)
         state.eval_genes.append(genes)
         state.eval_fitness.append(fit)
