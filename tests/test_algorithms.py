@@ -23,11 +23,11 @@ from pipeline.config import experiment_from_dict
 from pipeline.errors import UserError
 from pipeline.parallel import BatchEvaluator
 from pipeline.study.algorithms import ALGORITHMS, cmaes, get_algorithm, jade
-from pipeline.study.objective import ExperimentFitness, fitness_scenarios
-from pipeline.study.state import load_checkpoint
 from pipeline.study.algorithms.bounds import reflect, to_genes
 from pipeline.study.algorithms.driver import budget
 from pipeline.study.algorithms.surrogate import fit_log_quadratic, predict
+from pipeline.study.objective import ExperimentFitness, fitness_scenarios
+from pipeline.study.state import load_checkpoint
 from twmr_core import pack_scenarios
 
 # 4 generations of 30 (JADE screens from its 4th); a 0.3 s horizon keeps a batch cheap
