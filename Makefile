@@ -8,7 +8,7 @@ OUT    ?= results
 N_JOBS ?= 2
 DRAWS  ?= 200
 
-.PHONY: help install test test-all lint simulate tune robustness report bench clean
+.PHONY: help install test test-all lint simulate tune robustness report bench bench-tuners clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*##' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -43,16 +43,21 @@ $(OUT)/thesis/runs.parquet: experiments/thesis.toml | $(STAMP)
 	$(BIN)/twmr tune --config experiments/thesis.toml --out $(OUT) --n-jobs $(N_JOBS) --force
 $(OUT)/saturated/runs.parquet: experiments/saturated.toml | $(STAMP)
 	$(BIN)/twmr tune --config experiments/saturated.toml --out $(OUT) --n-jobs $(N_JOBS) --force
+$(OUT)/thesis_best/runs.parquet: experiments/thesis_best.toml | $(STAMP)
+	$(BIN)/twmr tune --config experiments/thesis_best.toml --out $(OUT) --n-jobs $(N_JOBS) --force
 $(OUT)/%/robustness.parquet: $(OUT)/%/runs.parquet
 	$(BIN)/twmr robustness --results $(OUT)/$* --draws $(DRAWS) --n-jobs $(N_JOBS)
 
 robustness: $(OUT)/thesis/robustness.parquet $(OUT)/saturated/robustness.parquet  ## Monte Carlo robustness of both experiments
 
-report: $(STAMP) $(OUT)/thesis/robustness.parquet $(OUT)/saturated/robustness.parquet  ## tables and figures -> report/ (tunes and runs robustness first if needed)
+report: $(STAMP) $(OUT)/thesis/robustness.parquet $(OUT)/saturated/robustness.parquet $(OUT)/thesis_best/runs.parquet  ## tables and figures -> report/ (tunes and runs robustness first if needed; shows results/tuners/ if bench-tuners made it)
 	$(BIN)/twmr report --results $(OUT) --out report --config $(CONFIG) --n-jobs $(N_JOBS)
 
 bench: $(STAMP)  ## performance benchmark -> results/bench/bench.parquet
 	$(BIN)/twmr bench --out $(OUT)/bench
+
+bench-tuners: $(STAMP)  ## every built-in tuner on the thesis fitness, seeds 1-10, 900 evaluations -> results/tuners/
+	$(BIN)/twmr compare-tuners --config $(CONFIG) --seeds 1..10 --out $(OUT)/tuners --n-jobs $(N_JOBS)
 
 clean:  ## remove the venv and caches (keeps results/)
 	rm -rf $(VENV) .pytest_cache .ruff_cache build *.egg-info

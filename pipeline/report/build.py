@@ -38,6 +38,7 @@ from .sections.figures import section_figures
 from .sections.notes import section_notes
 from .sections.overview import headline, headline_md, intro
 from .sections.tracking import section_tracking
+from .sections.tuners import find_tuners, section_tuners
 from .sections.tuning import section_controllers, section_gains
 from .simulations import check_reproduced, log_frame, simulate_set
 
@@ -148,6 +149,19 @@ def _reproduce_best(rs: ResultSet, ctrl: str, setup: Setup) -> tuple[pd.Series, 
     return best, stored, res
 
 
+def _same_experiment(a: ResultSet, b: ResultSet) -> bool:
+    """Whether ``b`` tuned the experiment of ``a``, perhaps with another algorithm: the stored
+    configs are equal but for the name, description, seeds and ``ga`` (algorithm and
+    settings)."""
+    def core(rs):
+        d = rs.setup.config.to_dict()
+        for key in ("name", "description", "seeds", "ga"):
+            d.pop(key, None)
+        return d
+
+    return core(a) == core(b)
+
+
 def _tuned_rows(result_sets: list[ResultSet]) -> list[dict]:
     """The feasibility rows of every tuned run, from metrics.parquet."""
     rows = []
@@ -190,14 +204,17 @@ def _write(results: Path, out: Path, log, main: str | None):
         tuned_gains = run_genes(best)
         tuned_label = f"tuned {ctrl.upper()} (best seed, {best['seed']})"
     # the same controller tuned by the other experiments (e.g. with saturation), for the figures
-    others = []
+    others, retuned = [], []
     names = [sc.name for sc in setup.scenarios]
     for rs in result_sets:
         if (rs is first or ctrl not in set(rs.runs["controller"])
                 or [sc.name for sc in rs.setup.scenarios] != names):
             continue
-        b, _, res = _reproduce_best(rs, ctrl, rs.setup)
+        b, stored, res = _reproduce_best(rs, ctrl, rs.setup)
         others.append((f"tuned {ctrl.upper()}, {rs.name} (seed {b['seed']})", res))
+        if _same_experiment(first, rs):
+            retuned.append((rs.name, f"tuned {ctrl.upper()} by {b.get('algorithm', 'ga')} "
+                                     f"({rs.name}, best seed, {b['seed']})", stored))
 
     runs = labelled_runs(result_sets) if result_sets else None
     thesis_fitness = {}  # {label: (fitness, diverged)}
@@ -217,7 +234,7 @@ def _write(results: Path, out: Path, log, main: str | None):
     else:
         doc.h(2, "1. Gains (Tables 5.1, 5.2)")
         doc.p(f"No tune results under {results}: only the thesis's gains are shown below.")
-    section_tracking(doc, setup, thesis_main, tuned_metrics, tuned_label, ctrl)
+    section_tracking(doc, setup, thesis_main, tuned_metrics, tuned_label, ctrl, retuned)
     if runs is not None:
         section_controllers(doc, result_sets, runs, thesis_fitness)
 
@@ -250,6 +267,10 @@ def _write(results: Path, out: Path, log, main: str | None):
         doc.figures += [p.relative_to(doc.out).as_posix()
                         for p in sorted((doc.out / "figures").glob("*.png"))
                         if p.relative_to(doc.out).as_posix() not in doc.figures]
+    tuners_table = find_tuners(results)
+    if tuners_table is not None:
+        log(f"report: the tuner comparison of {tuners_table}")
+        section_tuners(doc, tuners_table)
     (out / "README.md").write_text(doc.text(), encoding="utf-8")
     (out / "headline.md").write_text(headline_md(doc), encoding="utf-8")
     n_csv = len(list((out / "tables").glob("*.csv")))

@@ -20,8 +20,13 @@ TRACKING_METRICS = (
 
 
 def section_tracking(doc: Document, setup: Setup, thesis_runs: dict, tuned: dict | None,
-                     tuned_label: str, controller: str):
-    """Table 2: the thesis's reported numbers, its gains simulated here, tuned gains here."""
+                     tuned_label: str, controller: str, retuned=()):
+    """Table 2: the thesis's reported numbers, its gains simulated here, tuned gains here.
+
+    ``retuned`` : sequence of (name, label, {scenario: metrics row}) — the best gains of the
+    same experiment tuned by another algorithm (e.g. results/thesis_best/), one more column
+    each (``<name>_gains_here``) beside the thesis GA's
+    """
     rows = []
     for sc in setup.scenarios:
         rep_vals = thesis_reported(sc)
@@ -31,12 +36,15 @@ def section_tracking(doc: Document, setup: Setup, thesis_runs: dict, tuned: dict
                    "thesis_gains_here": thesis_runs[sc.name].metrics[key]}
             row["tuned_gains_here"] = (np.nan if tuned is None
                                        else float(tuned[sc.name][key]))
+            for name, _, metrics in retuned:
+                row[f"{name}_gains_here"] = float(metrics[sc.name][key])
             rows.append(row)
     df = pd.DataFrame(rows)
     md = df.drop(columns="key").rename(columns={
         "thesis_reported": "thesis reported",
         "thesis_gains_here": f"Table {table_no(controller)} gains, simulated here",
-        "tuned_gains_here": f"{tuned_label}, simulated here"})
+        "tuned_gains_here": f"{tuned_label}, simulated here",
+        **{f"{name}_gains_here": f"{label}, simulated here" for name, label, _ in retuned}})
     md["thesis reported"] = [na_missing(v) for v in df["thesis_reported"]]
     if tuned is None:
         md[f"{tuned_label}, simulated here"] = "— (no tune results)"
@@ -46,9 +54,11 @@ def section_tracking(doc: Document, setup: Setup, thesis_runs: dict, tuned: dict
           f"dt = {setup.scenarios[0].dt * 1e3:g} ms; {plant_text(setup)}). "
           f"*thesis reported*: SPEC §10 / the thesis's tables and text (T = 5 s; '—' where "
           f"the thesis gives no number); "
-          f"the other two columns are simulated by this project. 'n/s': the error has not "
-          f"settled (2 % of its peak or 1 mm) by the end of the run. max |τ| is the larger "
-          f"commanded wheel torque.")
+          f"the other columns are simulated by this project"
+          + (" (the last ones: the best gains of the same experiment tuned by another "
+             "algorithm)" if retuned else "") + ". 'n/s': the error has not "
+          "settled (2 % of its peak or 1 mm) by the end of the run. max |τ| is the larger "
+          "commanded wheel torque.")
     doc.table("tracking", df, md)
 
 

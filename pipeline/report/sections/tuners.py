@@ -1,0 +1,66 @@
+"""Section 8: the tuner comparison (``twmr compare-tuners``, ``make bench-tuners``), shown when
+its table exists at ``<results>/tuners/tuners.parquet``: the convergence figure, redrawn from
+the table, and the median / best / worst best fitness of every algorithm after a third, two
+thirds and all of the budget, with the Mann-Whitney p-value against the thesis GA."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+from ...compare_tuners import REFERENCE, summary_table
+from ...storage import read_meta
+from ..figures.tuners import convergence_figure
+from ..markdown import Document, fmt
+
+TUNERS_TABLE = Path("tuners") / "tuners.parquet"  # under the results root
+
+
+def find_tuners(results: Path) -> Path | None:
+    """The tuners table the report shows, ``results/tuners/tuners.parquet``, if it exists."""
+    path = Path(results) / TUNERS_TABLE
+    return path if path.is_file() else None
+
+
+def winners(summary: pd.DataFrame) -> pd.DataFrame:
+    """Per controller, the algorithm with the lowest median best fitness at the full budget,
+    its median, the thesis GA's, and the change against the GA [%] (negative: better)."""
+    full = summary[summary["evals"] == summary.groupby("controller")["evals"].transform("max")]
+    rows = []
+    for controller, part in full.groupby("controller", sort=False):
+        best = part.loc[part["median"].idxmin()]
+        ref = part.loc[part["algorithm"] == REFERENCE, "median"]
+        ga = float(ref.iloc[0]) if len(ref) else float("nan")
+        rows.append({"controller": controller, "algorithm": best["algorithm"],
+                     "median": float(best["median"]), f"median_{REFERENCE}": ga,
+                     "change_%": 100.0 * (float(best["median"]) / ga - 1.0),
+                     f"p_vs_{REFERENCE}": float(best[f"p_vs_{REFERENCE}"])})
+    return pd.DataFrame(rows)
+
+
+def section_tuners(doc: Document, path: Path):
+    """Add the tuner comparison read from the tuners table at ``path``."""
+    table = pd.read_parquet(path)
+    meta = read_meta(path)
+    st = summary_table(table)
+    fig = convergence_figure(table, doc.out / "figures" / "tuners.png",
+                             (meta.get("config") or {}).get("fitness", {}).get("metric", "itae"))
+    seeds = sorted(table["seed"].unique())
+    n_max = int(table["budget"].max())
+    doc.h(2, "8. Which tuner: the built-in algorithms on one fitness and budget")
+    lines = [f"`twmr compare-tuners` on experiment {meta.get('experiment', '?')} "
+             f"(config {meta.get('config_hash', '?')}): every algorithm of the registry on the "
+             f"same fitness, {n_max} evaluations per run (the GA spends fewer: it does not "
+             f"evaluate its elites and unchanged individuals again), seeds "
+             f"{', '.join(map(str, seeds))}. Table: {path}."]
+    for _, w in winners(st).iterrows():
+        lines.append(f"{w['controller'].upper()}: **{w['algorithm']}** has the lowest median "
+                     f"best fitness, {w['median']:.4g} against the thesis GA's "
+                     f"{w[f'median_{REFERENCE}']:.4g} ({w['change_%']:+.1f} %, two-sided "
+                     f"Mann-Whitney p = {w[f'p_vs_{REFERENCE}']:.2g}).")
+    doc.p("\n\n".join(lines))
+    doc.table("tuners", st, formats={f"p_vs_{REFERENCE}": lambda v: "—" if pd.isna(v)
+                                     else fmt(v, 2)})
+    doc.figure(fig, "Best fitness so far against evaluations: median (line) and interquartile "
+                    "band (shaded) over the seeds, per algorithm")
