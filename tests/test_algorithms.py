@@ -245,3 +245,39 @@ def test_compare_tuners_writes_the_table_with_the_right_shape(tmp_path):
     assert "p_vs_ga" in text and "jade" in text
     with pytest.raises(UserError, match="unknown algorithm 'nope'; choose one of ga"):
         compare_tuners(exp, tmp_path, algorithms=["nope"])
+
+
+def test_compare_tuners_command_runs_and_prints_the_table(tmp_path, capsys):
+    from pipeline import cli
+
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text('controllers = ["afsmc"]\n[[scenarios]]\ntrajectory = "line"\n'
+                   'q0 = [2.0, 1.0, 1.5707963267948966]\nT = 0.2\n'
+                   '[ga]\npopulation = 6\ngenerations = 2\n')
+    out = tmp_path / "tuners"
+    assert cli.main(["compare-tuners", "--config", str(cfg), "--seeds", "1..2", "--budget",
+                     "18", "--algorithms", "ga", "jade", "--out", str(out),
+                     "--n-jobs", "1"]) == 0
+    text = capsys.readouterr().out
+    assert "budget 18 evaluations per run, seeds 1, 2" in text and "p_vs_ga" in text
+    table = pd.read_parquet(out / "tuners.parquet")
+    assert set(table["algorithm"]) == {"ga", "jade"} and (table["budget"] == 18).all()
+    assert table.groupby(["algorithm", "seed"]).ngroups == 4
+    with pytest.raises(SystemExit):
+        cli.main(["compare-tuners", "--config", str(cfg), "--budget", "7", "--out", str(out)])
+    assert "multiple of the population" in capsys.readouterr().err
+
+
+def test_every_experiment_file_loads_and_thesis_best_differs_only_in_its_algorithm():
+    from pathlib import Path
+
+    from pipeline.config import load_experiment
+
+    root = Path(__file__).resolve().parents[1] / "experiments"
+    exps = {p.stem: load_experiment(p) for p in sorted(root.glob("*.toml"))}
+    assert {"thesis", "saturated", "thesis_best"} <= set(exps)
+    thesis, best = exps["thesis"].to_dict(), exps["thesis_best"].to_dict()
+    assert best["ga"]["algorithm"] in ALGORITHMS and best["ga"]["algorithm"] != "ga"
+    assert {k for k in thesis.keys() | best.keys() if thesis.get(k) != best.get(k)} == {
+        "name", "ga"}
+    assert {k for k in best["ga"] if thesis["ga"].get(k) != best["ga"][k]} == {"algorithm"}

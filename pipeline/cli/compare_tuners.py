@@ -25,8 +25,7 @@ Identical seeds give identical tables for any --n-jobs and backend (the wall tim
 examples:
   twmr compare-tuners --config experiments/thesis.toml --seeds 1..10
   twmr compare-tuners --config experiments/thesis.toml --seeds 1 2 3 --algorithms ga jade
-  twmr compare-tuners --config experiments/thesis.toml --seeds 1..5,11 --controllers afsmc \
-      --budget 300 --out /tmp/tuners
+  twmr compare-tuners --config experiments/thesis.toml --seeds 1..5,11 --budget 300 --out /tmp/t
 """
 
 from __future__ import annotations
