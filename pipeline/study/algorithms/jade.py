@@ -61,11 +61,11 @@ class JADESettings:
     20-seed median by at most 0.01, within the seed-to-seed noise. Tried later, over seeds 1-40
     (median of these defaults 0.481, interquartile 0.470-0.499): a Latin-hypercube initial
     population (0.493), a surrogate fitted on the 160 or 240 evaluations nearest the best
-    (0.617, 0.603: a local quadratic overfits), one or three trust-region steps per
-    generation to the box-constrained minimum of the surrogate around the best (0.481),
-    screen_start 60 or 150 (0.489, 0.487), screen 60, p_best 0.1 (0.484) and popsize 24
-    (0.474; on seeds 41-80 0.479 against these defaults' 0.479): none is better beyond the
-    noise, so none was kept.
+    (0.617, 0.603: a local quadratic overfits), one trust-region step per generation to the
+    box-constrained minimum of the surrogate around the best (0.481; three steps, seeds 1-20:
+    0.483), screen_start 60 or 150 (0.489, 0.487), screen 60 (seeds 1-20: 0.497), p_best 0.1
+    (0.484) and popsize 24 (0.474; on seeds 41-80 0.479 against these defaults' 0.479): none
+    is better beyond the noise, so none was kept.
     """
 
     popsize: int = 30
