@@ -54,9 +54,10 @@ def section_tracking(doc: Document, setup: Setup, thesis_runs: dict, tuned: dict
           f"dt = {setup.scenarios[0].dt * 1e3:g} ms; {plant_text(setup)}). "
           f"*thesis reported*: SPEC §10 / the thesis's tables and text (T = 5 s; '—' where "
           f"the thesis gives no number); "
-          f"the other columns are simulated by this project"
-          + (" (the last ones: the best gains of the same experiment tuned by another "
-             "algorithm)" if retuned else "") + ". 'n/s': the error has not "
+          + ("the other columns are simulated by this project (the last ones: the best gains "
+             "of the same experiment tuned by another algorithm)" if retuned else
+             "the other two columns are simulated by this project")
+          + ". 'n/s': the error has not "
           "settled (2 % of its peak or 1 mm) by the end of the run. max |τ| is the larger "
           "commanded wheel torque.")
     doc.table("tracking", df, md)
