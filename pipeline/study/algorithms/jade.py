@@ -64,8 +64,9 @@ class JADESettings:
     (0.617, 0.603: a local quadratic overfits), one trust-region step per generation to the
     box-constrained minimum of the surrogate around the best (0.481; three steps, seeds 1-20:
     0.483), screen_start 60 or 150 (0.489, 0.487), screen 60 (seeds 1-20: 0.497), p_best 0.1
-    (0.484) and popsize 24 (0.474; on seeds 41-80 0.479 against these defaults' 0.479): none
-    is better beyond the noise, so none was kept.
+    (0.484), an archive of 0 or 2 times the population instead of 1 (0.478, 0.484) and popsize
+    24 (0.474; on seeds 41-80 0.479 against these defaults' 0.479): none is better beyond the
+    noise, so none was kept.
     """
 
     popsize: int = 30
