@@ -13,13 +13,17 @@ DRAWS  ?= 200
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*##' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
 
+# The install ends by compiling the Numba kernels into their on-disk cache (progress shown), so
+# that the first `make tune` loads them instead of compiling; WARMUP=0 skips that step.
+WARMUP ?= 1
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	@if [ "$(WARMUP)" != 0 ]; then $(BIN)/python -m twmr_core.warmup; fi
 	@touch $(STAMP)
 
-install: $(STAMP)  ## create .venv and install the project
+install: $(STAMP)  ## create .venv, install the project, compile the kernels into the cache
 
 lint: $(STAMP)  ## ruff check
 	$(BIN)/ruff check .

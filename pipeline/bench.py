@@ -16,11 +16,13 @@ ga          one default GA run (30 x 30), its wall time split into evaluation an
             the whole `make tune` batch (2 controllers x 5 seeds)
 scaling     population 30, 300, 3000 and T = 5, 10, 20 s (ns per individual-step stays flat if
             the cost is linear)
-compile     the first call in a fresh process: cold (empty NUMBA_CACHE_DIR) and cached
+compile     the first calls of both kernels (afsmc and smc) in a fresh process: cold (empty
+            NUMBA_CACHE_DIR) and cached, wall and CPU time
 memory      peak RSS of a process that evaluates 30 or 3000 individuals
 
 Targets: <= 40 ns per individual-step per core; <= 12 ms per population on 2 cores;
-<= 0.5 s per GA run; <= 10 s for `make tune`; 3000 individuals within 50 MB of 30.
+<= 0.5 s per GA run; <= 10 s for `make tune`; a cold process <= 10x a cached one; 3000
+individuals within 50 MB of 30. ``--sections`` runs some sections only (``--sections compile``).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -41,6 +44,9 @@ TARGET_POP_MS = 12.0      # one population on 2 cores [ms]
 TARGET_GA_S = 0.5         # one GA run [s]
 TARGET_TUNE_S = 10.0      # `make tune` [s]
 TARGET_RSS_MB = 50.0      # 3000 vs 30 individuals [MB]
+TARGET_COLD_RATIO = 10.0  # cold process / cached process, wall [-]
+
+SECTIONS = ("kernel", "population", "ga", "scaling", "compile", "memory")
 
 # The rows of the population section, by which the 2-core splits are picked.
 POP_ONE_THREAD = "fast, 1 thread"
@@ -57,6 +63,9 @@ def add_arguments(p):
     p.add_argument("--repeats", type=int, default=5, help="repeats per timing (default: 5)")
     p.add_argument("--quick", action="store_true",
                    help="small sizes and no `make tune` row: a smoke test, not the targets")
+    p.add_argument("--sections", nargs="+", choices=SECTIONS, default=list(SECTIONS),
+                   metavar="SECTION",
+                   help=f"run only these sections, of {', '.join(SECTIONS)} (default: all)")
 
 
 # --------------------------------------------------------------------------------------------
@@ -74,17 +83,25 @@ def _best(fn, repeats: int) -> float:
     return best
 
 
+def _children_cpu() -> float:
+    """User + system CPU time [s] of the finished child processes so far."""
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
 def _subprocess(code: str, env_extra: dict, timeout: float = 600.0) -> tuple:
-    """Run ``code`` in a fresh interpreter; return (its last stdout line as JSON, wall [s])."""
+    """Run ``code`` in a fresh interpreter; return (its last stdout line as JSON, wall [s],
+    CPU [s] (user + system of that process))."""
     env = dict(os.environ)
     env.update(env_extra)
+    cpu0 = _children_cpu()
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           env=env, timeout=timeout, cwd=Path(__file__).resolve().parent.parent)
     wall = time.perf_counter() - t0
     if proc.returncode != 0:
         raise RuntimeError(f"benchmark subprocess failed:\n{proc.stderr[-2000:]}")
-    return json.loads(proc.stdout.strip().splitlines()[-1]), wall
+    return json.loads(proc.stdout.strip().splitlines()[-1]), wall, _children_cpu() - cpu0
 
 
 class _Table:
@@ -215,7 +232,7 @@ def _kernel_section(tab, packed, repeats, quick):
     tab.add("kernel", "afsmc: _run.py_func (jitted helpers)", ns_py, "ns",
             baseline=fast_ns["afsmc"], ratio=ns_py / fast_ns["afsmc"],
             note=f"{sc.n} steps; ratio = this / fast")
-    res, _ = _subprocess(_PURE_PYTHON.format(T=0.05 if quick else 0.2),
+    res, _, _ = _subprocess(_PURE_PYTHON.format(T=0.05 if quick else 0.2),
                          {"NUMBA_DISABLE_JIT": "1"})
     ns_pure = res["seconds"] / res["steps"] * 1e9
     tab.add("kernel", "afsmc: pure Python (NUMBA_DISABLE_JIT=1)", ns_pure, "ns",
@@ -400,26 +417,32 @@ print(json.dumps({{"before_kb": before, "after_kb": after, "reset": reset,
 
 
 def _compile_section(tab):
+    """What a user pays on a fresh clone (no `make install` warm-up, empty cache) against
+    every later process: two fresh processes, the second loading what the first compiled."""
     with tempfile.TemporaryDirectory() as cache:
         env = {"NUMBA_CACHE_DIR": cache}
-        cold, wall_cold = _subprocess(_COMPILE, env)
-        warm, wall_warm = _subprocess(_COMPILE, env)
+        cold, wall_cold, cpu_cold = _subprocess(_COMPILE, env)
+        warm, wall_warm, cpu_warm = _subprocess(_COMPILE, env)
     for kernel in ("fast", "plain"):
         tab.add("compile", f"{kernel} kernel (afsmc + smc), cold cache", cold[kernel], "s",
                 note="first calls in a process with an empty NUMBA_CACHE_DIR")
         tab.add("compile", f"{kernel} kernel (afsmc + smc), cached", warm[kernel], "s",
                 baseline=cold[kernel], ratio=cold[kernel] / warm[kernel],
                 note="second process, same cache; ratio: cold / cached")
+    ratio = wall_cold / wall_warm
     tab.add("compile", "whole process, cold / cached", wall_cold, "s", baseline=wall_warm,
-            ratio=wall_cold / wall_warm, note=f"cached process: {wall_warm:.2f} s "
-                                               f"(import {warm['import']:.2f} s)")
+            ratio=ratio, target=TARGET_COLD_RATIO, met=ratio <= TARGET_COLD_RATIO,
+            note=f"wall; cached process: {wall_warm:.2f} s (import {warm['import']:.2f} s)")
+    tab.add("compile", "whole process, cold / cached, CPU time", cpu_cold, "s",
+            baseline=cpu_warm, ratio=cpu_cold / cpu_warm,
+            note="user + system CPU of each process (the machine's load moves it less)")
 
 
 def _memory_section(tab, quick):
     sizes = (30, 300) if quick else (30, 3000)
     peak, before, reset = {}, {}, True
     for n in sizes:
-        res, _ = _subprocess(_RSS.format(n=n), {})
+        res, _, _ = _subprocess(_RSS.format(n=n), {})
         peak[n], before[n] = res["after_kb"] / 1024.0, res["before_kb"] / 1024.0
         reset = reset and res["reset"]
     small, big = sizes
@@ -470,9 +493,14 @@ def run(args) -> int:
               flush=True)
         return r
 
-    step("kernel", _kernel_section, tab, thesis, args.repeats, args.quick)
-    pop = step("population", _population_section, tab, thesis, nominal, options, args.repeats)
-    best2 = fastest_two_core_split(pop)
+    wanted = set(args.sections)
+    if "kernel" in wanted:
+        step("kernel", _kernel_section, tab, thesis, args.repeats, args.quick)
+    best2 = None
+    if "population" in wanted:
+        pop = step("population", _population_section, tab, thesis, nominal, options,
+                   args.repeats)
+        best2 = fastest_two_core_split(pop)
     evaluators = {
         "1 thread": lambda: _FastThreads(exp.controllers[0], packed, nominal, options, 1),
         "2 threads, work items split": lambda: _FastThreads(exp.controllers[0], packed, nominal,
@@ -480,28 +508,35 @@ def run(args) -> int:
         "2 processes (loky, rows split)": lambda: BatchEvaluator(
             exp.controllers[0], packed, nominal, options, n_jobs=2, backend="loky"),
     }
-    step("ga", _ga_section, tab, exp, evaluators, args.quick)
+    if "ga" in wanted:
+        step("ga", _ga_section, tab, exp, evaluators, args.quick)
 
     def scenarios_fn(T):
         return [Scenario(s.trajectory, s.q0, T=T, dt=s.dt, plant=s.plant) for s in
                 fitness_scenarios(exp)]
 
-    step("scaling", _scaling_section, tab, scenarios_fn, nominal, options, args.quick)
-    step("compile", _compile_section, tab)
-    step("memory", _memory_section, tab, args.quick)
+    if "scaling" in wanted:
+        step("scaling", _scaling_section, tab, scenarios_fn, nominal, options, args.quick)
+    if "compile" in wanted:
+        step("compile", _compile_section, tab)
+    if "memory" in wanted:
+        step("memory", _memory_section, tab, args.quick)
 
     load1 = os.getloadavg()
     text = tab.text()
     print(text)
-    print(f"\nfastest 2-core split per generation: {best2} ({pop[best2] * 1e3:.2f} ms); "
-          f"load average {load0[0]:.2f} -> {load1[0]:.2f} on {os.cpu_count()} CPUs; "
+    split = ("" if best2 is None else
+             f"fastest 2-core split per generation: {best2} ({pop[best2] * 1e3:.2f} ms); ")
+    print(f"\n{split}load average {load0[0]:.2f} -> {load1[0]:.2f} on {os.cpu_count()} CPUs; "
           f"bench wall {time.perf_counter() - t_start:.0f} s")
     meta = provenance(exp.to_dict(), command="twmr bench", quick=bool(args.quick),
+                      sections=list(args.sections),
                       repeats=args.repeats, cpu_count=os.cpu_count(),
                       load_average=[load0[0], load1[0]], fastest_2core_split=best2,
                       block=fast.BLOCK, targets={"ns_per_step": TARGET_NS,
                                                  "population_ms": TARGET_POP_MS,
                                                  "ga_s": TARGET_GA_S, "tune_s": TARGET_TUNE_S,
+                                                 "cold_ratio": TARGET_COLD_RATIO,
                                                  "rss_mb": TARGET_RSS_MB})
     path = write_table(tab.frame(), out / "bench.parquet", meta)
     print(f"wrote {path}")

@@ -268,8 +268,8 @@ def _run_block(ctrl, gb, nvalid, fz, cp, q0, n, ref, dist, penalty, out, redo):
                         n_alive -= 1
                         if bad:
                             redo[i] = True
-                        else:
-                            _finish(mb, i, k + 1, dt, True, penalty, out[i])
+                        else:  # dead is True here; a literal True would compile _finish twice
+                            _finish(mb, i, k + 1, dt, dead, penalty, out[i])
                 if bad or dead:  # an idle lane goes on computing, on a benign state
                     for r in range(W_X, W_DW + 1):
                         mb[r * B + i] = 0.0
@@ -277,8 +277,8 @@ def _run_block(ctrl, gb, nvalid, fz, cp, q0, n, ref, dist, penalty, out, redo):
         if n_alive == 0:
             break
     for i in range(nvalid):
-        if alive[i]:
-            _finish(ma, i, n + 1, dt, False, penalty, out[i])
+        if alive[i]:  # diverged = not alive[i], False: a run-time bool, as above
+            _finish(ma, i, n + 1, dt, not alive[i], penalty, out[i])
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
