@@ -69,7 +69,7 @@ from ..metrics import (
     in_bounds,
     sample_costs,
 )
-from ..model import plant_rates
+from ..model import plant_rates as _plant_rates_ir
 from ..params import (
     AW_NONE,
     G_K1,
@@ -97,6 +97,11 @@ _FM = FASTMATH  # FMA contraction only: no reassociation, IEEE NaN and inf kept
 # differently in a process that compiled the kernel than in one that loaded it from the cache
 _FM_CONTROL = False
 INV_TWO_PI = 1.0 / TWO_PI
+# model.plant_rates (IR-inlined into the reference kernel) compiled as a function of its own with
+# the loops' flags, for LLVM to inline into the loops (see the note above _errors); the only
+# compiled variant of it, so its cache entries cannot be another variant's
+plant_rates = njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)(
+    _plant_rates_ir.py_func)
 
 BLOCK = 32  # individuals per SIMD block (a multiple of the vector width)
 
@@ -141,7 +146,11 @@ def _tri(x, a, c, inv_ba, inv_cb):
 
 
 # The helpers below are inlined into the SIMD loops. They take and return scalars only: an
-# array argument of an inlined function defeats LLVM's loop vectoriser.
+# array argument of an inlined function defeats LLVM's loop vectoriser. Most are compiled once
+# with the loops' flags and LLVM inlines them (Numba's IR inlining, inline="always", re-types
+# and re-lowers the callee at every call site: compile time). _errors stays IR-inlined: LLVM
+# inlining it moved FMA contractions in the AFSMC and SMC laws (other bits); so do _rk4_math
+# (two literal variants, too large for LLVM's inliner) and libm._exp.
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
@@ -161,7 +170,7 @@ def _errors(x_r, y_r, th_r, cr, sr, x, y, th):
     return e_x, e_y, e_th, c, s, x_e, y_e, cr * c + sr * s, sr * c - cr * s
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
 def _sliding(lam1, lam2, lam3, l1sq, inv_l1, x_e, y_e, e_th, cos_e, sin_e, v_r, w_r, den_eps):
     """Sliding variables and equivalent control (4.10)-(4.28): ``controllers.sliding_terms`` with
     the quotients formed by the reciprocals 1/lambda1 (precomputed) and 1/den.
@@ -176,7 +185,7 @@ def _sliding(lam1, lam2, lam3, l1sq, inv_l1, x_e, y_e, e_th, cos_e, sin_e, v_r, 
     return ss1, ss2, v_eq, w_eq, guard
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
 def _fuzzy(x, dtg, b0, b1, b2, b3, b4, b5, b6, m0, m1, m2, m3, m4, m5, m6):
     """f_hat = sum_j beta_j phi_j from the current beta and memberships mu_j of x, then the
     adaptation beta_j += dtg x phi_j of (4.36). Returns f_hat and the seven new beta_j."""
@@ -425,7 +434,7 @@ def _control(mi, mo, gb, cp, k, t):
         mo[W_TB * B + i] = l_p * (tr - tl) * inv_rp
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
 def _stage_heading(rotate, c, s, th, d):
     """(cos, sin) of the RK4 stage heading theta + d, with (c, s) = (cos, sin) theta: with
     ``rotate`` (a literal), (c, s) rotated by the small angle d through the kernel polynomials
