@@ -5,6 +5,11 @@ Each step of :func:`_run_block` calls the SIMD loops of :mod:`twmr_core.kernels.
 kinematic law, ``_control``, ``_rk4``) on two alternating lane buffers. Lanes the polynomials
 cannot cover, and gene vectors whose reciprocals overflow (``_representable``), are made with
 the reference kernel ``reference._run``.
+
+``_consts``, ``_membership``, ``_fill_gains`` and ``_run_block`` are Numba-IR-inlined into
+``_fast_batch`` (one call site each, no fastmath anywhere here, so the same IEEE operations):
+each would otherwise be a library of its own, optimised and code-generated with every loop it
+links, and then again inside ``_fast_batch``.
 """
 
 from __future__ import annotations
@@ -124,7 +129,7 @@ from .fast import (
 from .reference import _run
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _consts(copt, nom, pl, dt):
     """The per-run scalars the loops read from ``cp``, shape (N_CP,), at the CP_* slots."""
     cp = np.zeros(N_CP)
@@ -164,7 +169,7 @@ def _consts(copt, nom, pl, dt):
     return cp
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _membership(mf):
     """Table 4.1 in the layout of ``_tri``, shape (2 * 7 * NFZ,). An infinite foot becomes
     -+1e300 with slope 1e300, so that its side overflows to +inf for any finite input."""
@@ -197,7 +202,7 @@ def _finish(m, i, n_done, dt, diverged, penalty, met):
                    m[W_GUARD * B + i], m[W_EPOS * B + i])
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _run_block(ctrl, gb, nvalid, fz, cp, q0, n, ref, dist, penalty, out, redo):
     """Simulate the BLOCK lanes of ``gb`` on one scenario. Lane i < nvalid writes its metrics to
     ``out[i]``, or sets ``redo[i]`` if it left the polynomials' range (the caller re-runs it
@@ -281,7 +286,7 @@ def _run_block(ctrl, gb, nvalid, fz, cp, q0, n, ref, dist, penalty, out, redo):
             _finish(ma, i, n + 1, dt, not alive[i], penalty, out[i])
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _fill_gains(gains, lo, cnt, aw_tt, gb):
     """Lane gain buffer for individuals lo .. lo + cnt - 1 (padded with the last one)."""
     B = BLOCK
