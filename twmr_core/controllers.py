@@ -11,9 +11,12 @@
 
 The helpers marked ``inline="always"`` take and return scalars, so that they vectorise inside
 the fast kernel's SIMD loops; Numba inlines them at its IR level, where the caller's fastmath
-flags apply. cos, sin and exp are passed in (the fast kernel has its own branch-free ones). Where
-the reference kernel divides and the fast kernel multiplies by a precomputed reciprocal, the
-helper takes ``recip`` (a literal): with ``recip`` the divisor arguments are the reciprocals.
+flags apply. ``wrap_angle``, ``triangle`` and ``sliding_surface`` are IR-inlined too, into their
+one call site in the reference kernel (no fastmath there): a function compiled apart costs a
+library of its own (compile time). cos, sin and exp are passed in (the fast kernel has its own
+branch-free ones). Where the reference kernel divides and the fast kernel multiplies by a
+precomputed reciprocal, the helper takes ``recip`` (a literal): with ``recip`` the divisor
+arguments are the reciprocals.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ from .params import AW_CLAMP
 TWO_PI = 2.0 * math.pi
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def wrap_angle(a):
     """Wrap an angle [rad] into (-pi, pi]."""
     # exact for |a| < pi (no offset round trip), which is every call but the first turns
@@ -82,7 +85,7 @@ def sliding_terms(lam1, l1sq, lam2, lam3, x_e, y_e, th_e, cos_e, sin_e, v_r, w_r
     return den, ss1, ss2, a1, a2, 1.0 if small else 0.0
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def sliding_surface(lam1, lam2, lam3, x_e, y_e, th_e, v_r, w_r, den_eps):
     """Sliding variables and equivalent control (4.10)-(4.28).
 
@@ -118,7 +121,7 @@ def afsmc_law(eq, f_hat, k, ss):
     return eq - f_hat - k * ss
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def triangle(x, a, b, c):
     """Triangular membership (4.50) with feet a, c and peak b; an infinite foot makes a shoulder
     that is 1 beyond the peak (NB: 1 for x <= b; PB: 1 for x >= b)."""

@@ -96,9 +96,10 @@ def _rhs(t, s, u, p, out):
         u[3], d, m * d, m, inertia, False)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _rk4_step(t, s, u, dt, p, dist, j, k1, k2, k3, k4, tmp):
-    """One classic RK4 step of the plant over [t, t + dt], inputs held, in place on ``s``.
+    """One classic RK4 step of the plant over [t, t + dt], inputs held, in place on ``s``
+    (IR-inlined into its one call site in the reference kernel, where no fastmath applies).
 
     The disturbance is sampled on the half-step grid: ``dist[j]``, ``dist[j + 1]``,
     ``dist[j + 2]`` are its values at t, t + dt/2 and t + dt (j = 2k). ``dist`` may have no rows,
