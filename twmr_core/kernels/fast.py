@@ -99,9 +99,10 @@ _FM_CONTROL = False
 INV_TWO_PI = 1.0 / TWO_PI
 # model.plant_rates (IR-inlined into the reference kernel) compiled as a function of its own with
 # the loops' flags, for LLVM to inline into the loops (see the note above _errors); the only
-# compiled variant of it, so its cache entries cannot be another variant's
+# compiled variant of it, so its cache entries cannot be another variant's (NUMBA_DISABLE_JIT
+# leaves the plain function, without py_func)
 plant_rates = njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)(
-    _plant_rates_ir.py_func)
+    getattr(_plant_rates_ir, "py_func", _plant_rates_ir))
 
 BLOCK = 32  # individuals per SIMD block (a multiple of the vector width)
 
