@@ -21,3 +21,29 @@ def test_the_fastest_two_core_split_is_picked_by_its_key():
     # a label the section does not write is a KeyError, not silently skipped
     with pytest.raises(KeyError):
         fastest_two_core_split({POP_ONE_THREAD: 0.001, POP_TWO_THREADS: 0.002})
+
+
+def test_an_unknown_section_is_refused(tmp_path):
+    from pipeline.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["bench", "--sections", "compile", "nosuch", "--out", str(tmp_path)])
+    assert exc.value.code == 2
+    assert not (tmp_path / "bench.parquet").exists()
+
+
+@pytest.mark.slow
+def test_the_compile_section_alone_writes_its_rows_with_cpu_time(tmp_path):
+    import pandas as pd
+
+    from pipeline.cli import main
+    from pipeline.storage import read_meta
+
+    assert main(["bench", "--sections", "compile", "--out", str(tmp_path)]) == 0
+    df = pd.read_parquet(tmp_path / "bench.parquet")
+    assert set(df["section"]) == {"compile"}
+    whole = df.set_index("item").loc["whole process, cold / cached"]
+    assert whole["target"] == 10.0 and whole["met"] == (whole["ratio"] <= 10.0)
+    cpu = df.set_index("item").loc["whole process, cold / cached, CPU time"]
+    assert cpu["value"] > 0 and cpu["baseline"] > 0
+    assert read_meta(tmp_path / "bench.parquet")["sections"] == ["compile"]
