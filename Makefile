@@ -8,18 +8,22 @@ OUT    ?= results
 N_JOBS ?= 2
 DRAWS  ?= 200
 
-.PHONY: help install test test-all lint simulate tune robustness report bench clean
+.PHONY: help install test test-all lint simulate tune robustness report bench bench-tuners clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*##' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
 
+# The install ends by compiling the Numba kernels into their on-disk cache (progress shown), so
+# that the first `make tune` loads them instead of compiling; WARMUP=0 skips that step.
+WARMUP ?= 1
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	@if [ "$(WARMUP)" != 0 ]; then $(BIN)/python -m twmr_core.warmup; fi
 	@touch $(STAMP)
 
-install: $(STAMP)  ## create .venv and install the project
+install: $(STAMP)  ## create .venv, install the project, compile the kernels into the cache
 
 lint: $(STAMP)  ## ruff check
 	$(BIN)/ruff check .
@@ -43,16 +47,21 @@ $(OUT)/thesis/runs.parquet: experiments/thesis.toml | $(STAMP)
 	$(BIN)/twmr tune --config experiments/thesis.toml --out $(OUT) --n-jobs $(N_JOBS) --force
 $(OUT)/saturated/runs.parquet: experiments/saturated.toml | $(STAMP)
 	$(BIN)/twmr tune --config experiments/saturated.toml --out $(OUT) --n-jobs $(N_JOBS) --force
+$(OUT)/thesis_best/runs.parquet: experiments/thesis_best.toml | $(STAMP)
+	$(BIN)/twmr tune --config experiments/thesis_best.toml --out $(OUT) --n-jobs $(N_JOBS) --force
 $(OUT)/%/robustness.parquet: $(OUT)/%/runs.parquet
 	$(BIN)/twmr robustness --results $(OUT)/$* --draws $(DRAWS) --n-jobs $(N_JOBS)
 
 robustness: $(OUT)/thesis/robustness.parquet $(OUT)/saturated/robustness.parquet  ## Monte Carlo robustness of both experiments
 
-report: $(STAMP) $(OUT)/thesis/robustness.parquet $(OUT)/saturated/robustness.parquet  ## tables and figures -> report/ (tunes and runs robustness first if needed)
+report: $(STAMP) $(OUT)/thesis/robustness.parquet $(OUT)/saturated/robustness.parquet $(OUT)/thesis_best/runs.parquet  ## tables and figures -> report/ (tunes and runs robustness first if needed; shows results/tuners/ if bench-tuners made it)
 	$(BIN)/twmr report --results $(OUT) --out report --config $(CONFIG) --n-jobs $(N_JOBS)
 
 bench: $(STAMP)  ## performance benchmark -> results/bench/bench.parquet
 	$(BIN)/twmr bench --out $(OUT)/bench
+
+bench-tuners: $(STAMP)  ## every built-in tuner on the thesis fitness, seeds 1-10, 900 evaluations -> results/tuners/
+	$(BIN)/twmr compare-tuners --config $(CONFIG) --seeds 1..10 --out $(OUT)/tuners --n-jobs $(N_JOBS)
 
 clean:  ## remove the venv and caches (keeps results/)
 	rm -rf $(VENV) .pytest_cache .ruff_cache build *.egg-info

@@ -700,6 +700,9 @@ def experiment_from_dict(d: dict, source: str = "<dict>") -> Experiment:
     fitness = _fitness(v, d.get("fitness"), len(scenarios))
     validation = () if "validation" not in d else _scenarios(v, d["validation"], "validation")
     ga = _ga(v, d.get("ga"))
+    if fitness.constraints and ga.algorithm not in ("ga", "nsga2"):
+        v.fail(f"fitness.constraints need ga.algorithm = \"ga\" or \"nsga2\" (Deb's rules), "
+               f"got {ga.algorithm!r}")
     if len(fitness.objective_names) > 1 and ga.algorithm != "nsga2":
         v.fail(f"fitness.objectives lists {len(fitness.objective_names)} metrics; a "
                f"multi-objective run needs ga.algorithm = \"nsga2\", got {ga.algorithm!r}")

@@ -131,8 +131,7 @@ def _run_tables(exp: Experiment, rid: str, res: RunState, scenarios: list,
     ev = pd.DataFrame({"run_id": rid, "gen": gen.astype(np.int64)})
     for g in ALL_GENES:
         ev[g] = genes[:, names.index(g)] if g in names else np.nan
-    ev["fitness"] = fit if fit.ndim == 1 else fit[:, 0]
-    ev["diverged"], ev["violation"] = div.astype(bool), res.violations()
+    ev["fitness"], ev["diverged"], ev["violation"] = fit, div.astype(bool), res.violations()
 
     metrics, trajs = _metric_rows(exp, rid, res, scenarios, trajectories=True)
     out = {"runs": pd.DataFrame([run]), "generations": gens[list(GENERATIONS_COLUMNS)],

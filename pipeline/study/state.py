@@ -169,11 +169,13 @@ class RunState:
         return int(sum(len(f) for f in self.eval_fitness))
 
     def evaluations(self) -> tuple:
-        """All evaluations: gen (N,), genes (N, n_genes), fitness (N,), diverged (N,)."""
+        """All evaluations: gen (N,), genes (N, n_genes), fitness (N,) (the first objective of
+        a multi-objective run), diverged (N,)."""
         gen = np.concatenate([np.full(len(f), g) for g, f in zip(self.eval_gen,
                                                                   self.eval_fitness,
                                                                   strict=True)])
-        return (gen, np.concatenate(self.eval_genes), np.concatenate(self.eval_fitness),
+        fit = np.concatenate(self.eval_fitness)
+        return (gen, np.concatenate(self.eval_genes), fit if fit.ndim == 1 else fit[:, 0],
                 np.concatenate(self.eval_diverged))
 
     def violations(self) -> np.ndarray:

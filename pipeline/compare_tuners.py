@@ -1,0 +1,253 @@
+"""Compare the built-in tuning algorithms on one experiment's fitness and budget (the library
+behind ``twmr compare-tuners``; see :mod:`pipeline.cli.compare_tuners`).
+
+:func:`compare_tuners` runs every algorithm of the registry
+(:data:`pipeline.study.algorithms.ALGORITHMS`; "ga" is the thesis GA) for every controller and
+seed of the experiment, on the fitness ``twmr tune`` uses (the experiment's aggregate over its
+fitness scenarios through the fast kernel), each run with the budget
+``ga.population * ga.generations`` evaluations (900 for the thesis), and writes under OUT/:
+
+  tuners.parquet   one row per run and evaluation count: algorithm, controller, seed, n_evals
+                   (1 .. the evaluations the run spent), best (the best fitness among the first
+                   n_evals evaluations), wall_s (the run's wall time [s])
+  tuners.png       the convergence figure (:mod:`pipeline.report.figures.tuners`)
+
+:func:`summary_table` gives, per controller, the median, best and worst of the best fitness
+after 300, 600 and 900 evaluations, each algorithm's wall time per run, and the two-sided
+Mann-Whitney U test of each algorithm against the thesis GA; :func:`summary` is its text.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from twmr_core import pack_scenarios
+
+from .config import Experiment
+from .errors import UserError
+from .parallel import BatchEvaluator
+from .report.figures.tuners import convergence_figure
+from .storage import provenance, write_table
+from .study.algorithms import ALGORITHMS, get_algorithm
+from .study.algorithms.driver import budget
+from .study.objective import ExperimentFitness, fitness_scenarios
+
+# The single-objective tuners compared by default: NSGA-II (Deb's constraints, several
+# objectives, issue 9) does not spend a fixed budget and answers another question.
+COMPARED = tuple(a for a in ALGORITHMS if a != "nsga2")
+
+REFERENCE = "ga"  # the thesis GA: the reference of the tests
+TUNERS_COLUMNS = ("algorithm", "controller", "seed", "budget", "n_evals", "best", "wall_s")
+
+
+# --------------------------------------------------------------------------------------------
+# Statistics
+# --------------------------------------------------------------------------------------------
+
+
+def _exact_u_pmf(n1: int, n2: int) -> np.ndarray:
+    """Probability of each U = 0 .. n1 n2 when both samples come from one continuous law
+    (the recursion of Mann and Whitney 1947: counts c(n1, n2, u) over the orderings)."""
+    # c[i][j] is the count vector for sample sizes (i, j); c(i, j, u) = c(i - 1, j, u - j)
+    # + c(i, j - 1, u)
+    c = [[None] * (n2 + 1) for _ in range(n1 + 1)]
+    for i in range(n1 + 1):
+        for j in range(n2 + 1):
+            if i == 0 or j == 0:
+                c[i][j] = np.ones(1, dtype=float)
+                continue
+            v = np.zeros(i * j + 1)
+            a, b = c[i - 1][j], c[i][j - 1]
+            v[j:j + len(a)] += a
+            v[:len(b)] += b
+            c[i][j] = v
+    counts = c[n1][n2]
+    return counts / counts.sum()
+
+
+def mann_whitney_u(x, y) -> tuple:
+    """Two-sided Mann-Whitney U test of ``x`` against ``y``.
+
+    scipy.stats.mannwhitneyu where scipy is installed; otherwise the exact null distribution
+    when there are no ties (and both samples have at most 50 values), else the normal
+    approximation with the tie correction and a continuity correction (scipy's defaults).
+
+    Parameters
+    ----------
+    x, y : array_like, 1-D
+
+    Returns
+    -------
+    (U, p) : U of ``x`` (number of pairs with x > y, ties counting 1/2), two-sided p-value
+    """
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    try:
+        from scipy.stats import mannwhitneyu
+    except ImportError:
+        pass
+    else:
+        r = mannwhitneyu(x, y, alternative="two-sided")
+        return float(r.statistic), float(r.pvalue)
+    n1, n2 = len(x), len(y)
+    both = np.concatenate([x, y])
+    ranks = pd.Series(both).rank(method="average").to_numpy()
+    u = float(ranks[:n1].sum() - n1 * (n1 + 1) / 2.0)
+    ties = pd.Series(both).value_counts().to_numpy()
+    if (ties == 1).all() and max(n1, n2) <= 50:
+        pmf = _exact_u_pmf(n1, n2)
+        k = int(round(max(u, n1 * n2 - u)))
+        return u, float(min(1.0, 2.0 * pmf[k:].sum()))
+    n = n1 + n2
+    mu = n1 * n2 / 2.0
+    var = n1 * n2 / 12.0 * ((n + 1) - (ties ** 3 - ties).sum() / (n * (n - 1)))
+    if var <= 0:
+        return u, 1.0
+    z = (abs(u - mu) - 0.5) / math.sqrt(var)
+    return u, float(min(1.0, math.erfc(max(z, 0.0) / math.sqrt(2.0))))
+
+
+# --------------------------------------------------------------------------------------------
+# The comparison
+# --------------------------------------------------------------------------------------------
+
+
+def with_budget(exp: Experiment, budget: int | None) -> Experiment:
+    """``exp`` with a budget of ``budget`` evaluations per run (None: its own,
+    ``ga.population * ga.generations``): ``ga.generations`` becomes ``budget / ga.population``,
+    which sets the budget of every algorithm (the GA's generations, the others' evaluations).
+
+    Raises
+    ------
+    UserError — ``budget`` is not a positive multiple of ``ga.population``
+    """
+    if budget is None:
+        return exp
+    pop = exp.ga.population
+    if budget <= 0 or budget % pop:
+        raise UserError(f"--budget {budget}: must be a positive multiple of the population "
+                        f"({pop}), e.g. {pop * exp.ga.generations}")
+    return exp.with_overrides(ga={**exp.to_dict()["ga"], "generations": budget // pop})
+
+
+def best_so_far(algorithm: str, controller: str, seed: int, res, n_max: int) -> pd.DataFrame:
+    """One run's rows of ``tuners.parquet``: the best fitness after every evaluation count."""
+    fit = res.evaluations()[2]
+    return pd.DataFrame({"algorithm": algorithm, "controller": controller,
+                         "seed": np.int64(seed), "budget": np.int64(n_max),
+                         "n_evals": np.arange(1, len(fit) + 1),
+                         "best": np.minimum.accumulate(fit), "wall_s": float(res.wall_s)})
+
+
+def compare_tuners(exp: Experiment, out: str | Path = "results/tuners", *, algorithms=None,
+                   n_jobs: int = 2, backend: str = "threading",
+                   scheduler: str | None = None) -> pd.DataFrame:
+    """Run every algorithm on every controller and seed of ``exp``; write tuners.parquet and
+    tuners.png into the folder ``out``.
+
+    Parameters
+    ----------
+    exp : Experiment — controllers, seeds, fitness and budget (``ga.population *
+        ga.generations`` evaluations per run, see :func:`with_budget`) of the comparison
+    out : path — the folder of the two files (made if missing)
+    algorithms : sequence of str, optional — names in the registry :data:`ALGORITHMS`
+        (default: :data:`COMPARED`)
+        (default: all)
+    n_jobs, backend, scheduler : how each batch is split (see pipeline.parallel); the results
+        do not depend on them
+
+    Returns
+    -------
+    DataFrame — the tuners table (:data:`TUNERS_COLUMNS`)
+
+    Raises
+    ------
+    UserError — an unknown algorithm (the message names the allowed ones)
+    """
+    names = list(COMPARED) if algorithms is None else list(dict.fromkeys(algorithms))
+    try:
+        runs = {name: get_algorithm(name) for name in names}
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    n_max = budget(exp)
+    packed = pack_scenarios(fitness_scenarios(exp), exp.nominal)
+    parts = []
+    for controller in exp.controllers:
+        with BatchEvaluator(controller, packed, exp.nominal, exp.options, n_jobs=n_jobs,
+                            backend=backend, scheduler=scheduler) as evaluator:
+            fitness = ExperimentFitness(exp, evaluator)
+            # warm up (kernel loading, the worker pool) so that no run's wall time pays for it
+            fitness(exp.bounds_array(controller).mean(axis=1)[None, :])
+            # seed-major, so that a change of the machine's load hits every algorithm alike
+            for seed in exp.seeds:
+                for name, run in runs.items():
+                    res = run(exp, controller, seed, fitness)
+                    parts.append(best_so_far(name, controller, seed, res, n_max))
+    table = pd.concat(parts, ignore_index=True)[list(TUNERS_COLUMNS)]
+    out_dir = Path(out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_table(table, out_dir / "tuners.parquet",
+                provenance(exp.to_dict(), experiment=exp.name, config_hash=exp.config_hash(),
+                           table="tuners", algorithms=names, budget=n_max,
+                           execution={"n_jobs": n_jobs, "backend": backend}))
+    convergence_figure(table, out_dir / "tuners.png", exp.fitness.metric)
+    return table
+
+
+def checkpoints(n_max: int) -> tuple:
+    """The evaluation counts the summary reports: a third, two thirds and all of the budget
+    (300, 600, 900 for the thesis)."""
+    return (round(n_max / 3), round(2 * n_max / 3), int(n_max))
+
+
+def best_at(table: pd.DataFrame, n_evals: int) -> pd.DataFrame:
+    """Best fitness of every run after ``n_evals`` evaluations (its final best if it spent
+    fewer): columns algorithm, controller, seed, best."""
+    t = table[table["n_evals"] <= n_evals]
+    return t.groupby(["algorithm", "controller", "seed"], sort=False)["best"].min().reset_index()
+
+
+def summary_table(table: pd.DataFrame, reference: str = REFERENCE) -> pd.DataFrame:
+    """Per controller and :func:`checkpoints` of the budget: each algorithm's median, best and
+    worst best fitness over the seeds, the number of seeds, the two-sided Mann-Whitney U p-value
+    against ``reference`` (the thesis GA; NaN for itself) and the mean wall time per run [s].
+
+    Parameters
+    ----------
+    table : DataFrame — a tuners table (:data:`TUNERS_COLUMNS`)
+    reference : str — the algorithm the others are tested against
+
+    Returns
+    -------
+    DataFrame — columns controller, evals, algorithm, median, best, worst, seeds,
+    p_vs_<reference>, wall_s/run
+    """
+    rows = []
+    wall = (table.groupby(["algorithm", "controller", "seed"])["wall_s"].first()
+            .groupby(level=["algorithm", "controller"]).mean())
+    for controller in table["controller"].unique():
+        sub = table[table["controller"] == controller]
+        for n in checkpoints(int(sub["budget"].max())):
+            b = best_at(sub, n)
+            ref = b.loc[b["algorithm"] == reference, "best"].to_numpy()
+            for algo in b["algorithm"].unique():
+                v = b.loc[b["algorithm"] == algo, "best"].to_numpy()
+                p = (mann_whitney_u(v, ref)[1] if algo != reference and len(ref) and len(v)
+                     else np.nan)
+                rows.append({"controller": controller, "evals": n, "algorithm": algo,
+                             "median": float(np.median(v)), "best": float(v.min()),
+                             "worst": float(v.max()), "seeds": len(v),
+                             f"p_vs_{reference}": p,
+                             "wall_s/run": float(wall.loc[(algo, controller)])})
+    return pd.DataFrame(rows)
+
+
+def summary(table: pd.DataFrame, reference: str = REFERENCE) -> str:
+    """:func:`summary_table` as text, one block per controller."""
+    st = summary_table(table, reference)
+    return "\n\n".join(f"{c}:\n" + part.drop(columns="controller").to_string(
+        index=False, float_format=lambda v: f"{v:.4g}")
+        for c, part in st.groupby("controller", sort=False))
