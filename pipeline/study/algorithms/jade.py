@@ -67,6 +67,28 @@ class JADESettings:
     (0.484), an archive of 0 or 2 times the population instead of 1 (0.478, 0.484) and popsize
     24 (0.474; on seeds 41-80 0.479 against these defaults' 0.479): none is better beyond the
     noise, so none was kept.
+
+    Tried after that (900 evaluations, medians of seeds 1-10, where these defaults give 0.480,
+    worst 0.516; seeds 11-30: 0.480, worst 0.526), none kept:
+
+    - JADE for 600 evaluations, then the active CMA-ES of :mod:`.cmaes` (population 30) from
+      the best point, its covariance the JADE population's (scaled to a mean variance of 1,
+      plus 0.05 I): sigma0 0.03, 0.05, 0.08, 0.12 gave 0.494, 0.491, 0.513, 0.534 (sigma0 0.05
+      on seeds 11-30: 0.495); sigma0 0.04 without the 0.05 I 0.493; switching at 750
+      evaluations 0.482; the CMA-ES samples pre-screened by the surrogate (10 per slot)
+      0.493 (seeds 11-30: 0.495), from 450 evaluations 0.500. Even pre-screened, a local CMA-ES
+      phase improves the best more slowly than JADE's screened trials.
+    - 5 extra screening candidates per individual, drawn around the best from a Gaussian shaped
+      by the inverse of the surrogate's Hessian (eigenvalues floored at 1e-3 of the largest,
+      scaled to the population's mean spread), from 450 or 600 evaluations: 0.481, 0.482;
+      half that spread 0.489; 20 candidates at twice the spread from 600 evaluations 0.488,
+      at the spread from 300 evaluations 0.512.
+    - Greedy screening, the 30 best-predicted of all candidates instead of one per individual,
+      from 690, 810, 870 evaluations: 0.479, 0.482, 0.486.
+    - L-SHADE's linear population reduction, 30 to 4, 6, 10, 16: 0.479, 0.481, 0.486, 0.491
+      (to 4 on seeds 11-30: 0.477, worst 0.560); 40 to 8: 0.473 (worst 0.590; seeds 11-30:
+      0.482); 24 to 4: 0.514. Faster at 600 evaluations (0.500 against 0.538), not at 900.
+    - stall 6 or 99: identical results, no restart happens within 900 evaluations here.
     """
 
     popsize: int = 30
