@@ -49,12 +49,14 @@ $(OUT)/saturated/runs.parquet: experiments/saturated.toml | $(STAMP)
 	$(BIN)/twmr tune --config experiments/saturated.toml --out $(OUT) --n-jobs $(N_JOBS) --force
 $(OUT)/thesis_best/runs.parquet: experiments/thesis_best.toml | $(STAMP)
 	$(BIN)/twmr tune --config experiments/thesis_best.toml --out $(OUT) --n-jobs $(N_JOBS) --force
+$(OUT)/real_robot/runs.parquet: experiments/real_robot.toml | $(STAMP)
+	$(BIN)/twmr tune --config experiments/real_robot.toml --out $(OUT) --n-jobs $(N_JOBS) --force
 $(OUT)/%/robustness.parquet: $(OUT)/%/runs.parquet
 	$(BIN)/twmr robustness --results $(OUT)/$* --draws $(DRAWS) --n-jobs $(N_JOBS)
 
-robustness: $(OUT)/thesis/robustness.parquet $(OUT)/saturated/robustness.parquet  ## Monte Carlo robustness of both experiments
+robustness: $(OUT)/thesis/robustness.parquet $(OUT)/saturated/robustness.parquet $(OUT)/real_robot/robustness.parquet  ## Monte Carlo robustness of the thesis, saturated and real-robot experiments
 
-report: $(STAMP) $(OUT)/thesis/robustness.parquet $(OUT)/saturated/robustness.parquet $(OUT)/thesis_best/runs.parquet  ## tables and figures -> report/ (tunes and runs robustness first if needed; shows results/tuners/ if bench-tuners made it)
+report: $(STAMP) $(OUT)/thesis/robustness.parquet $(OUT)/saturated/robustness.parquet $(OUT)/thesis_best/runs.parquet $(OUT)/real_robot/robustness.parquet  ## tables and figures -> report/ (tunes and runs robustness first if needed; shows results/tuners/ if bench-tuners made it)
 	$(BIN)/twmr report --results $(OUT) --out report --config $(CONFIG) --n-jobs $(N_JOBS)
 
 bench: $(STAMP)  ## performance benchmark -> results/bench/bench.parquet
