@@ -1,11 +1,12 @@
 """Compare the built-in tuning algorithms on one experiment's fitness and budget (the library
 behind ``twmr compare-tuners``; see :mod:`pipeline.cli.compare_tuners`).
 
-:func:`compare_tuners` runs every algorithm of the registry
-(:data:`pipeline.study.algorithms.ALGORITHMS`; "ga" is the thesis GA) for every controller and
-seed of the experiment, on the fitness ``twmr tune`` uses (the experiment's aggregate over its
-fitness scenarios through the fast kernel), each run with the budget
-``ga.population * ga.generations`` evaluations (900 for the thesis), and writes under OUT/:
+:func:`compare_tuners` runs the single-objective algorithms of the registry
+(:data:`pipeline.study.algorithms.SINGLE_OBJECTIVE`; "ga" is the thesis GA), or those named,
+for every controller and seed of the experiment, on the fitness ``twmr tune`` uses (the
+experiment's aggregate over its fitness scenarios through the fast kernel), each run with the
+budget ``ga.population * ga.generations`` evaluations (900 for the thesis), and writes under
+OUT/:
 
   tuners.parquet   one row per run and evaluation count: algorithm, controller, seed, n_evals
                    (1 .. the evaluations the run spent), best (the best fitness among the first
@@ -32,13 +33,11 @@ from .errors import UserError
 from .parallel import BatchEvaluator
 from .report.figures.tuners import convergence_figure
 from .storage import provenance, write_table
-from .study.algorithms import ALGORITHMS, get_algorithm
+from .study.algorithms import SINGLE_OBJECTIVE, get_algorithm
 from .study.algorithms.driver import budget
 from .study.objective import ExperimentFitness, fitness_scenarios
 
-# The single-objective tuners compared by default: NSGA-II (Deb's constraints, several
-# objectives, issue 9) does not spend a fixed budget and answers another question.
-COMPARED = tuple(a for a in ALGORITHMS if a != "nsga2")
+COMPARED = SINGLE_OBJECTIVE  # the tuners compared by default
 
 REFERENCE = "ga"  # the thesis GA: the reference of the tests
 TUNERS_COLUMNS = ("algorithm", "controller", "seed", "budget", "n_evals", "best", "wall_s")
@@ -153,9 +152,9 @@ def compare_tuners(exp: Experiment, out: str | Path = "results/tuners", *, algor
     exp : Experiment — controllers, seeds, fitness and budget (``ga.population *
         ga.generations`` evaluations per run, see :func:`with_budget`) of the comparison
     out : path — the folder of the two files (made if missing)
-    algorithms : sequence of str, optional — names in the registry :data:`ALGORITHMS`
-        (default: :data:`COMPARED`)
-        (default: all)
+    algorithms : sequence of str, optional — names in the registry
+        :data:`pipeline.study.algorithms.ALGORITHMS` (default: :data:`COMPARED`, the
+        single-objective ones)
     n_jobs, backend, scheduler : how each batch is split (see pipeline.parallel); the results
         do not depend on them
 

@@ -1,9 +1,10 @@
 """Compare the built-in tuning algorithms on one experiment's fitness and budget.
 
-Runs every algorithm of the registry (ga: the thesis's genetic algorithm; cmaes: active CMA-ES
-with IPOP restarts; jade: adaptive differential evolution with surrogate screening) for every
-controller and seed, on the fitness `twmr tune` uses (the experiment's aggregate over its
-fitness scenarios, through the fast kernel), each run with the same budget of evaluations
+Runs every single-objective algorithm of the registry (ga: the thesis's genetic algorithm; cmaes:
+active CMA-ES with IPOP restarts; jade: adaptive differential evolution with surrogate
+screening; nsga2 only when --algorithms names it) for every controller and seed, on the fitness
+`twmr tune` uses (the experiment's aggregate over its fitness scenarios, through the fast
+kernel), each run with the same budget of evaluations
 (default: ga.population x ga.generations, 900 for the thesis; one evaluation is one gene vector
 through the fitness). The experiment's own ga.algorithm is not used: every algorithm named by
 --algorithms runs. Writes into OUT:
@@ -32,7 +33,7 @@ from __future__ import annotations
 
 from ..backends import BACKENDS
 from ..errors import UserError
-from ..study.algorithms import ALGORITHMS
+from ..study.algorithms import SINGLE_OBJECTIVE
 
 
 def parse_seeds(items) -> list:
@@ -74,7 +75,8 @@ def add_arguments(p):
     p.add_argument("--controllers", nargs="+", metavar="NAME",
                    help="override the experiment's controllers (afsmc, smc, kanayama)")
     p.add_argument("--algorithms", nargs="+", metavar="NAME",
-                   help=f"algorithms to compare (default: all of {', '.join(ALGORITHMS)})")
+                   help="algorithms to compare (default: the single-objective ones, "
+                        f"{', '.join(SINGLE_OBJECTIVE)})")
     p.add_argument("--budget", type=int, default=None, metavar="N",
                    help="evaluations per run, a multiple of ga.population (default: "
                         "ga.population x ga.generations)")

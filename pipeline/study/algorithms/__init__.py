@@ -40,6 +40,11 @@ ALGORITHMS: dict = {
     "nsga2": _lazy("nsga2"),  # NSGA-II with Deb's constraint-domination (issue 9)
 }
 
+# The single-objective tuners, those `twmr compare-tuners` compares by default: NSGA-II
+# (several objectives, Deb's constraints) does not spend a fixed budget and answers another
+# question.
+SINGLE_OBJECTIVE = tuple(a for a in ALGORITHMS if a != "nsga2")
+
 
 def get_algorithm(name: str):
     """The ``run`` function of algorithm ``name``.
