@@ -5,11 +5,11 @@ Every algorithm is a module of this package with a function::
     run(exp, controller, seed, fitness, *, run_key="", checkpoint=None, resume=False,
         stop_after=None, progress=None) -> pipeline.study.state.RunState
 
-where ``fitness(genes (n, n_genes)) -> (fitness (n,), diverged (n,) bool)`` evaluates one batch
-(:class:`pipeline.study.objective.ExperimentFitness`), ``checkpoint`` is rewritten after every
-generation, ``resume`` continues from it bit for bit, ``stop_after`` stops after that generation
-and ``progress`` is a tqdm-like bar. A new algorithm is a new module and one entry in
-:data:`ALGORITHMS`.
+where ``fitness(genes (n, n_genes)) -> (objectives (n,) or (n, n_obj), diverged (n,) bool,
+violation (n,) >= 0)`` evaluates one batch (:class:`pipeline.study.objective.ExperimentFitness`),
+``checkpoint`` is rewritten after every generation, ``resume`` continues from it bit for bit,
+``stop_after`` stops after that generation and ``progress`` is a tqdm-like bar. A new
+algorithm is a new module and one entry in :data:`ALGORITHMS`.
 
 :data:`ALGORITHMS` maps each name to a function that imports its module only when it is called,
 so that reading the names (the config's validation, ``twmr tune --help``) imports neither the
