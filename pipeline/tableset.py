@@ -17,10 +17,11 @@ snapshot or the new one, complete either way; the folder a killed commit left be
 by the next writer (under the experiment lock, :mod:`pipeline.lock`). The snapshot before the
 current one is kept, so a reader that resolved ``.current`` just before a commit can finish.
 
-:func:`open_tables` validates a folder against its manifest (the file list, each part's size,
-sha256 and row count) and raises a one-line :class:`TableSetError` naming the damaged file. A
-folder of single-file tables without a manifest (written before this layout) is still read,
-each file checked to be a readable Parquet table.
+:func:`validate` (and :func:`read_tables`, which reads the snapshot it validated) checks a
+folder against its manifest (the file list, each part's size, sha256 and row count) and raises
+a one-line :class:`TableSetError` naming the damaged file. A folder of single-file tables
+without a manifest (written before this layout) is still read, each file checked to be a
+readable Parquet table.
 """
 
 from __future__ import annotations
