@@ -12,7 +12,7 @@ import os
 
 from .errors import UserError
 
-# A logged simulation keeps about this many bytes per sample (twmr_core.simulation: its log
+# A logged simulation keeps about this many bytes per sample (twmr_core.results: its log
 # array, ~45 float64 columns); a DataFrame of it for --out or a table doubles that.
 LOG_BYTES_PER_SAMPLE = 360
 GIB = 2.0 ** 30

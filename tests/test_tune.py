@@ -148,8 +148,8 @@ def test_tables_are_consistent(tiny_run):
         assert (x >= lo).all() and (x <= hi).all()
         assert gens[gens["run_id"] == rid]["nevals"].sum() == r["n_evaluations"]
         # the metrics table (logged simulate runs) reproduces the GA's fitness (batch kernel).
-        # The GA's batch kernel is twmr_core.fast: it agrees with the logged reference run to
-        # rounding, which a chaotic closed loop amplifies (smc-s1 here: ~2e-7; see test_fast)
+        # The GA's batch kernel is twmr_core.kernels.fast: it agrees with the logged reference
+        # run to rounding, which a chaotic closed loop amplifies (smc-s1 here: ~2e-7; see test_fast)
         m = met[met["run_id"] == rid]
         if not m["diverged"].any():
             assert m["itae"].sum() == pytest.approx(r["best_fitness"], rel=1e-6)
