@@ -21,11 +21,12 @@ from ..errors import UserError
 # name -> (module with add_arguments and run, one-line help)
 COMMANDS = {
     "simulate": ("pipeline.cli.simulate", "run one closed-loop simulation, write its time series"),
-    "tune": ("pipeline.cli.tune", "tune controller gains with the GA over an experiment file"),
+    "tune": ("pipeline.cli.tune", "tune controller gains (GA, NSGA-II, CMA-ES, JADE) over an "
+                                  "experiment file"),
     "report": ("pipeline.report.command", "build report/ (tables, figures) from results/"),
     "robustness": ("pipeline.cli.robustness", "Monte Carlo robustness of tuned gains"),
     "compare-tuners": ("pipeline.cli.compare_tuners",
-                       "run every built-in tuning algorithm on one fitness and budget, compare"),
+                       "run the single-objective tuners on one fitness and budget, compare"),
     "bench": ("pipeline.bench", "performance benchmark of the simulator and the GA"),
 }
 

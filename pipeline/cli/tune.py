@@ -1,15 +1,17 @@
-"""Tune controller gains with the genetic algorithm over an experiment file.
+"""Tune controller gains over an experiment file (the thesis GA, or NSGA-II, CMA-ES or JADE).
 
 Runs one GA (or the experiment's ga.algorithm, or --algorithm) per controller and seed of the
 experiment (SPEC §9: by default population 30, 30 generations, fitness = ITAE summed over the
 four thesis scenarios, T = 5 s), with a progress bar, and writes under OUT/<experiment>/:
 
-  runs.parquet          one row per GA run: run_id, experiment, controller, seed, config_hash,
+  runs.parquet          one row per run: run_id, experiment, controller, seed, config_hash,
                         algorithm, the GA operator settings, best_fitness, the best genes
                         (lambda1 ... kd2), n_evaluations, wall_s [s], finished
-  generations.parquet   run_id, gen, nevals, min/median/mean/std/max of the fitness, best,
-                        n_penalized (individuals with a diverged scenario)
-  evaluations.parquet   every evaluated individual: run_id, gen, genes, fitness, diverged
+  generations.parquet   run_id, controller, gen, nevals, min/median/mean/std/max of the
+                        fitness, best, n_penalized (individuals with a diverged scenario),
+                        hypervolume (NSGA-II; NaN otherwise)
+  evaluations.parquet   every evaluated individual: run_id, gen, genes, fitness, diverged,
+                        violation (Deb's constraint violation, 0 when feasible)
   metrics.parquet       SPEC §8 metrics of each run's best individual on each scenario
   trajectories.parquet  the time series of each run's best individual on each scenario (the
                         columns of `twmr simulate`) with run_id, controller, scenario
