@@ -345,10 +345,17 @@ def describe(path) -> pd.DataFrame:
     Parameters
     ----------
     path : a .parquet file or a table folder of :mod:`pipeline.tableset`
+
+    Raises
+    ------
+    FileNotFoundError — ``path`` is a folder without parts (nothing describes it)
     """
     from .storage import schema_file
 
-    schema = pq.read_schema(schema_file(path))
+    part = schema_file(path)
+    if part is None:
+        raise FileNotFoundError(f"{path}: a table folder without parts")
+    schema = pq.read_schema(part)
     rows = []
     for f in schema:
         md = f.metadata or {}

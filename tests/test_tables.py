@@ -70,6 +70,16 @@ def test_write_table_stores_unit_and_description_per_column(tmp_path):
                                                    "description": COLUMNS["t"].description}}
 
 
+def test_describe_a_table_folder_reads_its_parts_and_names_an_empty_one(tmp_path):
+    folder = tmp_path / "metrics.parquet"
+    write_table(pd.DataFrame({"itae": [1.5]}), folder / "0000-afsmc-s1.parquet", {"k": 1})
+    assert describe(folder).set_index("column").loc["itae", "unit"] == "mixed·s²"
+    empty = tmp_path / "runs.parquet"
+    empty.mkdir()
+    with pytest.raises(FileNotFoundError, match="runs.parquet: a table folder without parts"):
+        describe(empty)
+
+
 def test_with_dtypes_casts_and_refuses_a_lossy_cast():
     df = pd.DataFrame({"diverged": [0.0, 1.0], "n_samples": [5001.0, 12.0], "itae": [1.0, 2.0]})
     out = with_dtypes(df)
