@@ -28,7 +28,7 @@ from __future__ import annotations
 import importlib
 
 # imported on first use (PEP 562), so that the CLI's --help does not load the simulator
-_LAZY = {"TABLES": "build", "build_report": "build", "add_arguments": "command", "run": "command"}
+_LAZY = {"TABLES": "build", "build_report": "build"}
 __all__ = sorted(_LAZY)
 
 
