@@ -213,7 +213,7 @@ def study(exp: Experiment, runs: pd.DataFrame, draws: int, seed: int, n_jobs: in
           backend: str = "threading", success_tol: float = SUCCESS_TOL,
           only_best: bool = False, chunk: int = CHUNK_DRAWS,
           progress: bool = False) -> pd.DataFrame:
-    """Run the Monte Carlo study (see the module docstring) and return its table.
+    """Run the Monte Carlo study (described in :mod:`pipeline.cli.robustness`) and return its table.
 
     Parameters
     ----------
