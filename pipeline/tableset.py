@@ -81,7 +81,7 @@ class TableWriter:
     Parameters
     ----------
     folder : the experiment folder
-    tables : the table names, in order (:data:`pipeline.tables.TABLES`)
+    tables : the table names, in order (the keys of :func:`pipeline.tables.experiment_tables`)
     """
 
     def __init__(self, folder: str | os.PathLike, tables: tuple):

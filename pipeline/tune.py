@@ -225,7 +225,8 @@ def tune_experiment(exp: Experiment, out: str | Path = "results", *, n_jobs: int
                     backend: str = "threading", scheduler: str | None = None, resume: bool = False,
                     stop_after: int | None = None, progress: bool = True,
                     force: bool = False, wait: bool = False) -> TuneResult:
-    """Run every (controller, seed) GA of ``exp`` and write the tables to ``out/<name>/``.
+    """Run ``exp``'s algorithm for every (controller, seed) and write the tables to
+    ``out/<name>/``.
 
     Parameters
     ----------
@@ -309,8 +310,8 @@ def _tune_runs(exp: Experiment, out_dir: Path, algorithm, t0: float, *, n_jobs, 
                           disable=None if progress else True, file=sys.stderr,
                           dynamic_ncols=True, leave=True) as bar:
                     res = algorithm(exp, controller, seed, fitness, run_key=key,
-                                 checkpoint=out_dir / "checkpoints" / f"{rid}.pkl",
-                                 resume=resume, stop_after=stop_after, progress=bar)
+                                    checkpoint=out_dir / "checkpoints" / f"{rid}.pkl",
+                                    resume=resume, stop_after=stop_after, progress=bar)
                 result.runs[rid] = res
                 parts.append(_typed(_run_tables(exp, rid, res, table_scenarios, held_out),
                                     tables))
