@@ -56,8 +56,9 @@ def run_ask_tell(exp: Experiment, controller: str, seed: int, fitness, algorithm
     exp : Experiment — its bounds and budget (:func:`budget`) are used
     controller : str
     seed : int
-    fitness : callable — genes (n, n_genes) -> (fitness (n,), diverged (n,) bool), called once
-        per generation with the whole generation
+    fitness : callable — the contract's fitness (:mod:`pipeline.study.algorithms`): genes
+        (n, n_genes) -> (fitness (n,), diverged (n,) bool, violation (n,)), called once per
+        generation with the whole generation (the violation is recorded, not optimised)
     algorithm : str — the algorithm's name, stored in the state and checked on resume
     make_core : callable — (n_genes, seed, state or None) -> core (module docstring)
     run_key, checkpoint, resume, stop_after, progress : as
