@@ -58,7 +58,7 @@ def run(exp: Experiment, controller: str, seed: int, fitness, *, run_key: str = 
     ga = exp.ga
     py_rng, np_rng = seed_rngs(seed)
     # Deb's rules in the tournament and the hall of fame when the experiment has constraints
-    individual = individual_class(1, bool(getattr(exp.fitness, "constraints", ())))
+    individual = individual_class(1, bool(exp.fitness.constraints))
     tb = build_toolbox(ga, exp.bounds_array(controller), py_rng, np_rng, individual)
     state = resume_state(checkpoint, resume, load_checkpoint, (controller, seed, run_key),
                          lambda st: (st.controller, st.seed, st.run_key), py_rng, np_rng,
