@@ -23,7 +23,8 @@ def resume_state(checkpoint, resume: bool, load, identity: tuple, identity_of, p
     load : callable — path -> state
     identity : tuple — what the run must match, e.g. (algorithm, controller, seed, run_key)
     identity_of : callable — state -> the same tuple for the checkpoint
-    py_rng : random.Random; np_rng : numpy.random.Generator — restored to the saved states
+    py_rng : random.Random; np_rng : numpy.random.Generator — restored to the saved states;
+        None for an algorithm whose generators live in ``state.algo_state`` (an ask/tell core)
     progress : tqdm-like, optional — advanced by the generations already done
 
     Raises
@@ -37,8 +38,10 @@ def resume_state(checkpoint, resume: bool, load, identity: tuple, identity_of, p
     if found != identity:
         raise ValueError(f"{checkpoint}: the checkpoint belongs to another run or config "
                          f"({', '.join(map(str, found))}); run without --resume to start again")
-    py_rng.setstate(state.py_state)
-    np_rng.bit_generator.state = state.np_state
+    if py_rng is not None:
+        py_rng.setstate(state.py_state)
+    if np_rng is not None:
+        np_rng.bit_generator.state = state.np_state
     if progress is not None:
         progress.update(state.gen)
     return state

@@ -29,6 +29,7 @@ from ..state import (
     save_checkpoint,
 )
 from .bounds import to_genes
+from .checkpoint import resume_state
 
 
 def core_generator(seed: int, state: dict | None = None) -> np.random.Generator:
@@ -73,15 +74,12 @@ def run_ask_tell(exp: Experiment, controller: str, seed: int, fitness, algorithm
     bounds = exp.bounds_array(controller)
     n_max = budget(exp)
     t_start = time.perf_counter()
-    state = None
-    if resume and checkpoint is not None and Path(checkpoint).exists():
-        state = load_checkpoint(checkpoint)
-        if (state.controller, state.seed, state.run_key, state.algorithm) != (
-                controller, seed, run_key, algorithm):
-            raise ValueError(f"{checkpoint}: the checkpoint belongs to another run or config "
-                             f"({state.algorithm}, {state.controller}, seed {state.seed}, "
-                             f"config {state.run_key}); run without --resume to start again")
-        if progress is not None:
+    state = resume_state(checkpoint, resume, load_checkpoint,
+                         (algorithm, controller, seed, run_key),
+                         lambda st: (st.algorithm, st.controller, st.seed, st.run_key),
+                         None, None)  # the core's generator is in algo_state
+    if state is not None:
+        if progress is not None:  # generation 0 is the first batch: gen + 1 are done
             progress.update(state.gen + 1)
         if state.finished:
             return state
