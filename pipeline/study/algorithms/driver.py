@@ -29,6 +29,7 @@ from ..state import (
     save_checkpoint,
 )
 from .bounds import to_genes
+from .checkpoint import resume_state
 
 
 def core_generator(seed: int, state: dict | None = None) -> np.random.Generator:
@@ -56,8 +57,9 @@ def run_ask_tell(exp: Experiment, controller: str, seed: int, fitness, algorithm
     exp : Experiment — its bounds and budget (:func:`budget`) are used
     controller : str
     seed : int
-    fitness : callable — genes (n, n_genes) -> (fitness (n,), diverged (n,) bool), called once
-        per generation with the whole generation
+    fitness : callable — the contract's fitness (:mod:`pipeline.study.algorithms`): genes
+        (n, n_genes) -> (fitness (n,), diverged (n,) bool, violation (n,)), called once per
+        generation with the whole generation (the violation is recorded, not optimised)
     algorithm : str — the algorithm's name, stored in the state and checked on resume
     make_core : callable — (n_genes, seed, state or None) -> core (module docstring)
     run_key, checkpoint, resume, stop_after, progress : as
@@ -72,15 +74,12 @@ def run_ask_tell(exp: Experiment, controller: str, seed: int, fitness, algorithm
     bounds = exp.bounds_array(controller)
     n_max = budget(exp)
     t_start = time.perf_counter()
-    state = None
-    if resume and checkpoint is not None and Path(checkpoint).exists():
-        state = load_checkpoint(checkpoint)
-        if (state.controller, state.seed, state.run_key, state.algorithm) != (
-                controller, seed, run_key, algorithm):
-            raise ValueError(f"{checkpoint}: the checkpoint belongs to another run or config "
-                             f"({state.algorithm}, {state.controller}, seed {state.seed}, "
-                             f"config {state.run_key}); run without --resume to start again")
-        if progress is not None:
+    state = resume_state(checkpoint, resume, load_checkpoint,
+                         (algorithm, controller, seed, run_key),
+                         lambda st: (st.algorithm, st.controller, st.seed, st.run_key),
+                         None, None)  # the core's generator is in algo_state
+    if state is not None:
+        if progress is not None:  # generation 0 is the first batch: gen + 1 are done
             progress.update(state.gen + 1)
         if state.finished:
             return state
