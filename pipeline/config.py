@@ -75,6 +75,7 @@ FITNESS_METRICS = ("itae", "iae", "ise", "rms_e_x", "rms_e_y", "rms_e_theta", "r
 # of samples (divergence is always a constraint of its own).
 OBJECTIVE_METRICS = tuple(m for m in METRIC_NAMES if m not in ("diverged", "n_samples"))
 ROBUST_MODES = ("none", "mean", "worst", "quantile")
+RESAMPLE_MODES = ("never", "generation")   # when the robust draws are drawn (fitness.resample)
 # A constraint: "metric <= bound" or "metric >= bound", the bound a number or a plant symbol.
 CONSTRAINT_RE = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(<=|>=)\s*(\S+)\s*$")
 CONSTRAINT_SYMBOLS = ("tau_max",)
@@ -182,6 +183,11 @@ class FitnessSettings:
     ``draw_seed``: the same K plants for every individual) and then averaged, maximised or
     taken at the ``quantile`` q over the draws.
 
+    ``resample`` says when those K plants are drawn: ``'never'`` (once, from ``draw_seed``) or
+    ``'generation'`` (anew for every generation g of a run, from
+    ``SeedSequence([draw_seed, seed, g])``: common random numbers within a generation; see
+    :func:`pipeline.study.objective.generation_scenarios`).
+
     ``objectives`` (empty: ``(metric,)``) lists the metrics minimised together, each aggregated
     as above; ``constraints`` are ``"metric <= bound"`` texts (bound a number or ``tau_max``,
     the plant's torque limit), handled by Deb's rules (:mod:`pipeline.study.constraints`).
@@ -195,6 +201,7 @@ class FitnessSettings:
     objectives: tuple = ()
     constraints: tuple = ()
     quantile: float = 0.5
+    resample: str = "never"
 
     @property
     def objective_names(self) -> tuple:
@@ -206,7 +213,8 @@ class FitnessSettings:
         that every earlier config keeps its hash."""
         d = asdict(self)
         d["weights"] = list(self.weights)
-        for k, dflt in (("objectives", ()), ("constraints", ()), ("quantile", 0.5)):
+        for k, dflt in (("objectives", ()), ("constraints", ()), ("quantile", 0.5),
+                        ("resample", "never")):
             if d[k] == dflt:
                 del d[k]
             elif isinstance(d[k], tuple):
@@ -585,7 +593,7 @@ def _constraint(v: _V, text, key: str) -> str:
 
 def _fitness(v: _V, raw, n_scen: int) -> FitnessSettings:
     d = v.table(raw, "fitness", ("metric", "weights", "robust", "draws", "draw_seed",
-                                 "objectives", "constraints", "quantile"))
+                                 "objectives", "constraints", "quantile", "resample"))
     metric = v.string(d.get("metric", "itae"), "fitness.metric", FITNESS_METRICS)
     weights = v.vector(d.get("weights", [1.0] * n_scen), "fitness.weights", n_scen, lo=0.0)
     if not any(w > 0 for w in weights):
@@ -609,6 +617,7 @@ def _fitness(v: _V, raw, n_scen: int) -> FitnessSettings:
         constraints=tuple(_constraint(v, c, f"fitness.constraints[{i}]")
                           for i, c in enumerate(constraints)),
         quantile=v.number(d.get("quantile", 0.5), "fitness.quantile", lo=0.0, hi=1.0),
+        resample=v.string(d.get("resample", "never"), "fitness.resample", RESAMPLE_MODES),
     )
 
 
@@ -700,6 +709,10 @@ def experiment_from_dict(d: dict, source: str = "<dict>") -> Experiment:
     fitness = _fitness(v, d.get("fitness"), len(scenarios))
     validation = () if "validation" not in d else _scenarios(v, d["validation"], "validation")
     ga = _ga(v, d.get("ga"))
+    if fitness.resample != "never" and (fitness.robust == "none"
+                                        or ga.algorithm not in ("ga", "nsga2")):
+        v.fail(f"fitness.resample = {fitness.resample!r} needs a robust fitness (fitness.robust "
+               f"!= \"none\") and ga.algorithm = \"ga\" or \"nsga2\"")
     if fitness.constraints and ga.algorithm not in ("ga", "nsga2"):
         v.fail(f"fitness.constraints need ga.algorithm = \"ga\" or \"nsga2\" (Deb's rules), "
                f"got {ga.algorithm!r}")

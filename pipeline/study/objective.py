@@ -20,8 +20,13 @@ individual without ``fitness.constraints``; with them it is Deb's total violatio
 scenario and draw, plus a large weight per diverged scenario).
 
 Common random numbers: the K perturbed plants of a robust fitness are drawn once per
-experiment from ``fitness.draw_seed``, so every individual of every generation and every seed
-meets the same K plants, whatever the batch split, backend or resume.
+experiment from ``fitness.draw_seed`` (``fitness.resample = 'never'``), so every individual of
+every generation and every seed meets the same K plants, whatever the batch split, backend or
+resume. With ``resample = 'generation'`` they are drawn anew for each generation g of the run
+of seed s (:func:`generation_scenarios`, from ``SeedSequence([draw_seed, s, g])``): the same K
+plants for every individual of that generation, and still independent of the batch split,
+backend or resume, since they depend on (s, g) only. The algorithm says which generation it
+evaluates through :meth:`ExperimentFitness.for_generation`.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from twmr_core import pack_scenarios
 from twmr_core.disturbances import make_disturbance, measurement_noise
 from twmr_core.metrics import M_DIVERGED, METRIC_NAMES
 
@@ -91,6 +97,20 @@ def fitness_scenarios(exp: Experiment) -> list:
     if exp.fitness.robust == "none":
         return nominal_scenarios(exp)
     rng = np.random.default_rng(exp.fitness.draw_seed)
+    return draw_scenarios(exp, base_scenarios(exp), rng, exp.fitness.draws)
+
+
+def generation_scenarios(exp: Experiment, seed: int, gen: int) -> list:
+    """The fitness scenarios of generation ``gen`` of the run of ``seed``.
+
+    ``fitness.resample = 'never'``: :func:`fitness_scenarios`. ``'generation'``: the ``draws``
+    perturbed copies (draw-major, as :func:`fitness_scenarios`) drawn from
+    ``default_rng(SeedSequence([fitness.draw_seed, seed, gen]))``, so they depend on the run's
+    seed and the generation only.
+    """
+    if exp.fitness.resample == "never":
+        return fitness_scenarios(exp)
+    rng = np.random.default_rng(np.random.SeedSequence([exp.fitness.draw_seed, seed, gen]))
     return draw_scenarios(exp, base_scenarios(exp), rng, exp.fitness.draws)
 
 
@@ -200,10 +220,30 @@ class ExperimentFitness:
     Calling it returns (objectives, diverged (n,) bool: any scenario diverged, violation (n,)),
     the contract of :mod:`pipeline.study.algorithms`: objectives of shape (n,) with one
     objective, (n, n_obj) with several; :meth:`evaluate` gives the whole :class:`Evaluation`.
+
+    With ``fitness.resample = 'generation'`` the algorithm calls :meth:`for_generation` before
+    each generation's batch; the evaluator then needs a ``packed`` attribute (the
+    :class:`twmr_core.PackedScenarios` it evaluates on, as a
+    :class:`pipeline.parallel.BatchEvaluator` has), which is replaced by that generation's.
     """
 
     def __init__(self, exp: Experiment, evaluator):
         self.exp, self.evaluator = exp, evaluator
+        self._generation = None   # (seed, gen) of the packed draws the evaluator holds
+
+    @property
+    def resamples(self) -> bool:
+        """Whether the draws change from generation to generation."""
+        return self.exp.fitness.resample != "never"
+
+    def for_generation(self, seed: int, gen: int) -> ExperimentFitness:
+        """This fitness on the draws of generation ``gen`` of the run of ``seed``
+        (:func:`generation_scenarios`); itself, unchanged, when it does not resample."""
+        if self.resamples and self._generation != (seed, gen):
+            self.evaluator.packed = pack_scenarios(generation_scenarios(self.exp, seed, gen),
+                                                   self.exp.nominal)
+            self._generation = (seed, gen)
+        return self
 
     def evaluate(self, genes) -> Evaluation:
         return evaluate(self.exp, self.evaluator(genes))

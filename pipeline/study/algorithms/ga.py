@@ -7,6 +7,11 @@ probability ``cx_prob``, mutation with probability ``mut_prob`` (the operators o
 best-ever individuals (the hall of fame) join the offspring unchanged. A checkpoint after every
 generation (:func:`pipeline.study.state.save_checkpoint`) holds the population, the generation,
 the hall of fame, the logbook, every evaluation so far and both RNG states.
+
+With ``fitness.resample = 'generation'`` each generation meets new draws
+(:meth:`pipeline.study.objective.ExperimentFitness.for_generation`): the elite is re-scored
+with the children on them (those evaluations count), and the hall of fame is rebuilt from the
+generation's population, so that no fitness on older draws is compared with a new one.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from ...config import Experiment
 from ..state import (
     RunState,
     evaluate_individuals,
+    generation_fitness,
     individual_class,
     load_checkpoint,
     new_logbook,
@@ -70,7 +76,7 @@ def run(exp: Experiment, controller: str, seed: int, fitness, *, run_key: str = 
 
     if state is None:
         pop = tb.population(ga.population)
-        genes, fit, div, viol = evaluate_individuals(fitness, pop)
+        genes, fit, div, viol = evaluate_individuals(generation_fitness(fitness, seed, 0)[0], pop)
         hof = tools.HallOfFame(max(1, ga.elite))
         hof.update(pop)
         logbook = new_logbook()
@@ -86,13 +92,20 @@ def run(exp: Experiment, controller: str, seed: int, fitness, *, run_key: str = 
         if stop_after is not None and state.gen >= stop_after:
             return state
         gen = state.gen + 1
+        gen_fitness, resample = generation_fitness(fitness, seed, gen)
         elite = [tb.clone(ind) for ind in state.hof[: ga.elite]]
         offspring = tb.vary(tb.select(state.population, len(state.population) - len(elite)))
-        invalid = [ind for ind in offspring if not ind.fitness.valid]
-        genes, fit, div, viol = evaluate_individuals(fitness, invalid)
+        # resampled draws: the elite and every child are scored on this generation's draws
+        scored = (elite + offspring if resample
+                  else [ind for ind in offspring if not ind.fitness.valid])
+        genes, fit, div, viol = evaluate_individuals(gen_fitness, scored)
         state.population = elite + offspring
-        state.hof.update(offspring)
-        record_generation(state.logbook, gen, len(invalid), state.population, state.hof)
+        if resample:  # the hall of fame: this generation's best, all on one draw set
+            state.hof.clear()
+            state.hof.update(state.population)
+        else:
+            state.hof.update(offspring)
+        record_generation(state.logbook, gen, len(scored), state.population, state.hof)
         state.append_generation(gen, genes, fit, div, viol)
         state.gen = gen
         state.finished = gen >= ga.generations

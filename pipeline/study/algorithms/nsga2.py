@@ -20,6 +20,12 @@ One generation:
    the configured one, or else 1.1 x the worst objective of generation 0's non-diverged
    individuals (recorded in ``algo_state['ref_point']``).
 
+With ``fitness.resample = 'generation'`` (:meth:`pipeline.study.objective.ExperimentFitness.
+for_generation`) each generation meets new draws; an old fitness is then not comparable with a
+new one, so every parent is re-scored with the children on the generation's draws (those
+evaluations count and are recorded), and the archive is replaced by the survivors' front: the
+chosen individual is chosen among the last generation's survivors on its draws.
+
 Everything random is drawn from the generators of :func:`seed_rngs`; a checkpoint after every
 generation holds the whole state, so a resumed run ends with exactly the result of an
 uninterrupted one.
@@ -46,6 +52,7 @@ from ..state import (
     RunState,
     constrained_individual,
     evaluate_individuals,
+    generation_fitness,
     load_checkpoint,
     new_logbook,
     record_generation,
@@ -229,7 +236,7 @@ def run(exp, controller: str, seed: int, fitness, *, run_key: str = "",
 
     if state is None:
         pop = tb.population(ga.population)
-        genes, obj, div, viol = evaluate_individuals(fitness, pop)
+        genes, obj, div, viol = evaluate_individuals(generation_fitness(fitness, seed, 0)[0], pop)
         obj = obj.reshape(len(pop), -1)
         if obj.shape[1] != n_obj:
             raise ValueError(f"the fitness returned {obj.shape[1]} objectives, the experiment "
@@ -252,16 +259,24 @@ def run(exp, controller: str, seed: int, fitness, *, run_key: str = "",
         if stop_after is not None and state.gen >= stop_after:
             return state
         gen = state.gen + 1
+        gen_fitness, resample = generation_fitness(fitness, seed, gen)
         parents = sel_tournament_dcd(state.population, len(state.population), py_rng)
         offspring = tb.vary(parents)
-        invalid = [ind for ind in offspring if not ind.fitness.valid]
-        genes, obj, div, viol = evaluate_individuals(fitness, invalid)
+        # resampled draws: the parents are re-scored with every child on this generation's
+        # draws, so that the survivors are chosen on one draw set
+        scored = (state.population + offspring if resample
+                  else [ind for ind in offspring if not ind.fitness.valid])
+        genes, obj, div, viol = evaluate_individuals(gen_fitness, scored)
         state.population = tools.selNSGA2(state.population + offspring, len(state.population))
-        state.algo_state["front"].update(offspring)
-        state.append_generation(gen, genes, obj.reshape(len(invalid), n_obj), div, viol)
+        if resample:  # the archive: the survivors' front, all on this generation's draws
+            state.algo_state["front"] = tools.ParetoFront()
+            state.algo_state["front"].update(state.population)
+        else:
+            state.algo_state["front"].update(offspring)
+        state.append_generation(gen, genes, obj.reshape(len(scored), n_obj), div, viol)
         state.gen = gen
         state.finished = gen >= ga.generations
-        refresh(state, gen, len(invalid))
+        refresh(state, gen, len(scored))
         snapshot(state)
         if progress is not None:
             progress.update(1)
