@@ -296,25 +296,12 @@ def fastest_two_core_split(times: dict) -> str:
 def _ga_section(tab, exp, evaluators, quick):
     """GA runs per evaluator (the fastest of three, as everywhere in this bench: the machine is
     shared), and `make tune`."""
-    from pipeline.study.algorithms.ga import run as run_ga
-    from pipeline.study.objective import ExperimentFitness
-
     controller, seed = exp.controllers[0], exp.seeds[0]
     walls = {}
     for label, make in evaluators.items():
         with make() as ev:
             timed = _Timed(ev)
-            fit = ExperimentFitness(exp, timed)
-            fit(_population(controller, 4))  # warm the workers and the JIT
-            best = None
-            for _ in range(1 if quick else 3):
-                timed.seconds = 0.0
-                t0 = time.perf_counter()
-                res = run_ga(exp, controller, seed, fit)
-                wall = time.perf_counter() - t0
-                if best is None or wall < best[0]:
-                    best = (wall, timed.seconds)
-            wall, timed.seconds = best
+            wall, res = _best_ga_run(exp, controller, seed, timed, 1 if quick else 3)
         walls[label] = wall
         n = res.n_evaluations
         tab.add("ga", f"GA run {exp.ga.population}x{exp.ga.generations}, {label}", wall, "s",
@@ -342,23 +329,36 @@ def _ga_section(tab, exp, evaluators, quick):
     return walls
 
 
+def _best_ga_run(exp, controller, seed, timed: _Timed, repeats) -> tuple:
+    """Best-of-``repeats`` wall time [s] of one GA run of ``exp`` on the evaluator ``timed``
+    wraps (JIT and workers warmed first), and that run's result; ``timed.seconds`` is left at
+    the fastest run's evaluation time."""
+    from pipeline.study.algorithms.ga import run as run_ga
+    from pipeline.study.objective import ExperimentFitness
+
+    fit = ExperimentFitness(exp, timed)
+    fit(_population(controller, 4))  # warm the workers and the JIT
+    best = None
+    for _ in range(repeats):
+        timed.seconds = 0.0
+        t0 = time.perf_counter()
+        res = run_ga(exp, controller, seed, fit)
+        wall = time.perf_counter() - t0
+        if best is None or wall < best[0]:
+            best = (wall, res, timed.seconds)
+    wall, res, timed.seconds = best
+    return wall, res
+
+
 def _ga_wall(exp, controller, seed, repeats) -> float:
     """Best-of-``repeats`` wall time [s] of one GA run of ``exp`` on 2 threads (fitness on
-    ``fitness_scenarios(exp)``, JIT and pool warmed first)."""
-    from pipeline.study.algorithms.ga import run as run_ga
-    from pipeline.study.objective import ExperimentFitness, fitness_scenarios
+    ``fitness_scenarios(exp)``)."""
+    from pipeline.study.objective import fitness_scenarios
     from twmr_core import pack_scenarios
 
     packed = pack_scenarios(fitness_scenarios(exp), exp.nominal)
     with _FastThreads(controller, packed, exp.nominal, exp.options, 2) as ev:
-        fit = ExperimentFitness(exp, ev)
-        fit(_population(controller, 4))
-        walls = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            run_ga(exp, controller, seed, fit)
-            walls.append(time.perf_counter() - t0)
-    return min(walls)
+        return _best_ga_run(exp, controller, seed, _Timed(ev), repeats)[0]
 
 
 def _robust_section(tab, exp, quick):
