@@ -24,7 +24,7 @@ from pipeline.config import experiment_from_dict
 from pipeline.errors import UserError
 from pipeline.parallel import BatchEvaluator
 from pipeline.study.algorithms import ALGORITHMS, cmaes, get_algorithm, jade
-from pipeline.study.algorithms.bounds import reflect, to_genes
+from pipeline.study.algorithms.bounds import reflect, to_genes, zero_warp
 from pipeline.study.algorithms.driver import budget
 from pipeline.study.algorithms.surrogate import fit_log_quadratic, predict
 from pipeline.study.objective import ExperimentFitness, fitness_scenarios
@@ -75,6 +75,20 @@ def test_reflect_folds_the_real_line_onto_the_unit_interval():
     genes = to_genes(np.array([[0.0, 1.0, 0.5]]), np.array([[0.01, 10.0], [0.0, 100.0],
                                                             [2.0, 2.0]]))
     np.testing.assert_allclose(genes, [[0.01, 100.0, 2.0]])
+
+
+def test_zero_warp_is_log_like_on_zero_based_genes_only():
+    bounds = np.array([[0.01, 10.0], [0.0, 10.0], [0.0, 0.0]])
+    u = np.tile(np.linspace(0.0, 1.0, 101)[:, None], (1, 3))
+    w = zero_warp(u, bounds, 1.5)
+    np.testing.assert_array_equal(w[:, [0, 2]], u[:, [0, 2]])  # lo != 0, or a fixed gene
+    assert w[0, 1] == 0.0 and w[-1, 1] == pytest.approx(1.0, abs=1e-15)
+    steps = np.diff(w[:, 1])
+    assert (steps > 0).all()  # monotone: no point of the cube is lost or folded
+    assert steps[-1] / steps[0] == pytest.approx(10.0 ** 1.5, rel=0.05)  # 1.5 decades of slope
+    np.testing.assert_array_equal(zero_warp(u, bounds, 0.0), u)
+    genes = to_genes(np.array([[0.5, 0.5, 0.5]]), bounds, zero_decades=1.0)
+    np.testing.assert_allclose(genes, [[0.01 + 0.5 * 9.99, 10.0 * (10 ** 0.5 - 1) / 9, 0.0]])
 
 
 @pytest.mark.parametrize("algo", list(RUNS))

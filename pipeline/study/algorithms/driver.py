@@ -3,7 +3,9 @@ checkpoints after every generation and bit-identical resume.
 
 An algorithm core is any object with ``ask(k) -> U`` (at most ``k`` points of [0, 1]^n, shape
 (m, n)), ``tell(fitness)`` (the fitness of the points of the last ``ask``) and ``state`` (plain,
-picklable data from which ``make_core(n, seed, state)`` rebuilds it exactly). One generation is
+picklable data from which ``make_core(n, seed, state)`` rebuilds it exactly). A core may set
+``zero_decades`` (default 0): the genes with lower bound 0 are then mapped from [0, 1] on that
+log-like scale (:func:`pipeline.study.algorithms.bounds.zero_warp`). One generation is
 one ``ask``, ONE batch through the fitness, one ``tell``. One evaluation is one gene vector
 through the fitness; the budget is ``ga.population * ga.generations`` evaluations and is never
 exceeded. Every random draw is the core's, from the seed, so the result does not depend on how
@@ -95,8 +97,9 @@ def run_ask_tell(exp: Experiment, controller: str, seed: int, fitness, algorithm
     while state.n_evaluations < n_max:
         if stop_after is not None and state.gen >= stop_after:
             return state
+        u = core.ask(n_max - state.n_evaluations)
         pop = [Individual(row) for row in
-               to_genes(core.ask(n_max - state.n_evaluations), bounds).tolist()]
+               to_genes(u, bounds, getattr(core, "zero_decades", 0.0)).tolist()]
         genes, fit, div, viol = evaluate_individuals(fitness, pop)
         core.tell(fit)
         state.gen += 1

@@ -19,6 +19,10 @@ Sanderson, "JADE: Adaptive Differential Evolution With Optional External Archive
 - Bounds: a trial gene outside [0, 1] is set half-way between its parent's gene and the bound it
   crossed (the paper's rule): a mean-reverting repair that approaches a bound optimum (Kp = 100)
   geometrically without piling samples on the bound, as clipping does.
+- Gene scale: a gene whose lower bound is 0 (K, Kp, Ki, Kd) is searched on a log-like scale
+  of ``zero_decades`` decades (:func:`pipeline.study.algorithms.bounds.zero_warp`), as a control
+  engineer sweeps a gain: the thesis's best AFSMC gains have Ki1 = 0.03 and Ki2 = 0.05 in
+  [0, 10], where a linear scale gives the neighbourhood of 0 no finer steps than that of 10.
 - Restart on stagnation: when the population's spread (largest per-gene standard deviation)
   falls below ``restart_spread`` or the best has not improved for ``stall`` generations, every
   individual but the best is drawn again uniformly, and the adaptation restarts.
@@ -53,6 +57,8 @@ class JADESettings:
         points as its 78 coefficients in 11 dimensions) [-]
     fit_points : int — the surrogate is fitted on the best max(fit_points, N / 2) of the N
         evaluations so far [-]
+    zero_decades : float — the log-like scale of the genes with lower bound 0, in decades (0:
+        linear) [-]
 
     The defaults were picked on the thesis AFSMC fitness (900 evaluations, seeds 1-20): against
     the paper's p_best = 0.1, c = 0.1, mu_CR = 0.5 and no screening (median best 0.61, seeds
@@ -89,6 +95,26 @@ class JADESettings:
       (to 4 on seeds 11-30: 0.477, worst 0.560); 40 to 8: 0.473 (worst 0.590; seeds 11-30:
       0.482); 24 to 4: 0.514. Faster at 600 evaluations (0.500 against 0.538), not at 900.
     - stall 6 or 99: identical results, no restart happens within 900 evaluations here.
+
+    What did help is the gene scale. With the genes of lower bound 0 on a log-like scale
+    (``zero_decades``; the other settings as above; medians of the best at 900 evaluations):
+
+    ========  ===========  ===========  ===========  ============
+    decades   seeds 1-10   seeds 1-40   seeds 41-80  SMC, 11-40
+    ========  ===========  ===========  ===========  ============
+    0         0.480        0.481        0.479        16.16
+    1         0.471        0.463        0.462        16.45
+    1.5       0.455        0.457        0.455        14.93
+    2                      0.461
+    ========  ===========  ===========  ===========  ============
+
+    (worst seed of 1-40: 0.579, 0.537, 0.621 for 1, 1.5, 2 decades). 1.5 decades was picked on
+    seeds 1-40 and confirmed on the unseen seeds 41-80. Warping only some of those genes (K, Ki,
+    Kd, or Kp alone, 1 decade) gave 0.469-0.489 over seeds 1-30: the gain needs all of them. With
+    the warp, popsize 24 gave 0.453 (seeds 1-40) at more generations, hence more wall time, and
+    screen 30 0.460, mu_CR 0.7 0.468, popsize 20 0.466: not kept. The same scale did not help the
+    CMA-ES of :mod:`.cmaes` (AFSMC, 1 decade, seeds 1-20: 0.639 against 0.650, worst 1.35
+    against 0.87), so that keeps the linear scale.
     """
 
     popsize: int = 30
@@ -101,6 +127,7 @@ class JADESettings:
     screen: int = 20
     screen_start: int = 90
     fit_points: int = 100
+    zero_decades: float = 1.5
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -129,6 +156,7 @@ class JADE:
         if settings.popsize < 4:
             raise ValueError(f"JADE needs a population of at least 4, got {settings.popsize}")
         self.settings = settings
+        self.zero_decades = settings.zero_decades  # read by the driver (its module docstring)
         self._rng = core_generator(seed, state)
         if state is not None:
             self.state = state
