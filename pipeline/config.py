@@ -241,6 +241,41 @@ class NSGA2Settings:
 
 
 @dataclass(frozen=True)
+class FinalPickSettings:
+    """``[final_pick]``: each run's final pick among its best candidates, on fresh plants.
+
+    After a run ends, its ``candidates`` best distinct evaluations (Deb's rules on the tuning
+    fitness) are simulated again on ``draws`` perturbed plants drawn from ``draw_seed`` (not
+    the tuning draws; :mod:`pipeline.study.final_pick`). A candidate *qualifies* when at least
+    ``min_success`` of those draw-scenarios succeed (final e_pos < ``success_tol``, not
+    diverged); the run's chosen gains are the qualifying candidate with the lowest objective
+    (the fitness metric, weighted over the scenarios, mean over the draws), or, if none
+    qualifies, the one that succeeds most often. The same rule picks each controller's run
+    across seeds (``twmr robustness``, the report).
+
+    candidates : int — per run; 0 turns the selection off (the run's best is its chosen gains)
+    draws : int — perturbed plants of the selection [-]
+    draw_seed : int — seeds them; must differ from ``fitness.draw_seed`` (the tuning plants)
+        and ``fitness.draw_seed + 1`` (the test plants of ``twmr robustness``'s default seed)
+    min_success : float — the share of successful draw-scenarios that qualifies [-]
+    success_tol : float — final e_pos below which a draw-scenario succeeds [m]
+    """
+
+    candidates: int = 0
+    draws: int = 64
+    draw_seed: int = 2
+    min_success: float = 0.99
+    success_tol: float = 0.05
+
+    @property
+    def active(self) -> bool:
+        return self.candidates > 0
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
 class NoiseSpec:
     """``[noise]``: std of white measurement noise on (x [m], y [m], theta [rad], v [m/s],
     omega [rad/s]); all zero (the default) means no noise."""
@@ -299,6 +334,7 @@ class Experiment:
     validation : tuple of ScenarioSpec — held-out scenarios (``[[validation]]``), never in the
         fitness; each run's chosen gains are evaluated on them after tuning
     nsga2 : NSGA2Settings
+    final_pick : FinalPickSettings — the final pick on fresh plants (off by default)
     source : str — where it came from (for messages; not part of the config)
     """
 
@@ -318,14 +354,15 @@ class Experiment:
     uncertainty: UncertaintySpec
     validation: tuple = ()
     nsga2: NSGA2Settings = NSGA2Settings()
+    final_pick: FinalPickSettings = FinalPickSettings()
     source: str = field(default="<dict>", compare=False)
 
     # -- canonical form -------------------------------------------------------------------
 
     def to_dict(self) -> dict:
         """The canonical, fully defaulted config (plain JSON types; TOML-shaped); the
-        ``validation`` and ``nsga2`` tables only when given, so earlier configs keep their
-        hash."""
+        ``validation``, ``nsga2`` and ``final_pick`` tables only when given, so earlier configs
+        keep their hash."""
         d = {
             "name": self.name,
             "description": self.description,
@@ -345,6 +382,8 @@ class Experiment:
             d["validation"] = [s.as_dict() for s in self.validation]
         if self.nsga2 != NSGA2Settings():
             d["nsga2"] = self.nsga2.as_dict()
+        if self.final_pick.active:
+            d["final_pick"] = self.final_pick.as_dict()
         return d
 
     def config_hash(self, exclude: tuple = ()) -> str:
@@ -441,7 +480,8 @@ class _V:
 
 
 _TOP = ("name", "description", "controllers", "seeds", "scenarios", "robot", "controller",
-        "bounds", "ga", "fitness", "disturbance", "noise", "uncertainty", "validation", "nsga2")
+        "bounds", "ga", "fitness", "disturbance", "noise", "uncertainty", "validation", "nsga2",
+        "final_pick")
 _ROBOT_FIELDS = tuple(f.name for f in fields(RobotParams))
 _OPTION_FIELDS = tuple(f.name for f in fields(ControllerOptions))
 
@@ -630,6 +670,28 @@ def _nsga2(v: _V, raw, n_obj: int) -> NSGA2Settings:
                          choose=v.string(d.get("choose", "knee"), "nsga2.choose", CHOICE_RULES))
 
 
+def _final_pick(v: _V, raw, fitness: FitnessSettings) -> FinalPickSettings:
+    d = v.table(raw, "final_pick", ("candidates", "draws", "draw_seed", "min_success",
+                                   "success_tol"))
+    sel = FinalPickSettings(
+        candidates=v.integer(d.get("candidates", 0), "final_pick.candidates", lo=0),
+        draws=v.integer(d.get("draws", 64), "final_pick.draws", lo=1),
+        draw_seed=v.integer(d.get("draw_seed", 2), "final_pick.draw_seed", lo=0),
+        min_success=v.number(d.get("min_success", 0.99), "final_pick.min_success", lo=0.0,
+                             hi=1.0),
+        success_tol=v.number(d.get("success_tol", 0.05), "final_pick.success_tol", lo=0.0,
+                             lo_open=True),
+    )
+    if sel.active and sel.draw_seed in (fitness.draw_seed, fitness.draw_seed + 1):
+        v.fail(f"final_pick.draw_seed = {sel.draw_seed} must differ from fitness.draw_seed "
+               f"({fitness.draw_seed}, the tuning plants) and from fitness.draw_seed + 1 (the "
+               "default seed of twmr robustness, the test plants); give it another seed")
+    if sel.active and len(fitness.objective_names) > 1:
+        v.fail("final_pick needs one objective (a multi-objective run's pick is nsga2.choose), "
+               f"got fitness.objectives = {list(fitness.objective_names)}")
+    return sel
+
+
 def _disturbance(v: _V, raw) -> DisturbanceSpec:
     d = v.table(raw, "disturbance", tuple(f.name for f in fields(DisturbanceSpec)))
     dflt = DisturbanceSpec()
@@ -730,6 +792,7 @@ def experiment_from_dict(d: dict, source: str = "<dict>") -> Experiment:
         uncertainty=_uncertainty(v, d.get("uncertainty")),
         validation=validation,
         nsga2=_nsga2(v, d.get("nsga2"), len(fitness.objective_names)),
+        final_pick=_final_pick(v, d.get("final_pick"), fitness),
         source=source,
     )
 

@@ -11,6 +11,7 @@ import dataclasses
 import math
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +24,7 @@ from .config import ConfigError, Experiment, experiment_from_dict, parse_toml
 from .errors import UserError
 from .lock import experiment_lock
 from .storage import provenance, write_table
+from .study import final_pick
 from .study.constraints import deb_key
 from .study.objective import aggregate, base_scenarios, fitness_scenarios, violation
 from .tables import DRAW_FIELDS, ROBUSTNESS_COLUMNS, TABLES, run_id, with_dtypes
@@ -145,6 +147,17 @@ def nominal_fitness(exp: Experiment, controller: str, genes: np.ndarray,
 # --------------------------------------------------------------------------------------------
 
 
+def _chosen(exp: Experiment, controller: str, genes: np.ndarray, fit, viol) -> int:
+    """Index of the controller's chosen run among ``genes`` (one row per run): with
+    ``[final_pick]`` the pick of :mod:`pipeline.study.final_pick` on its fresh plants, else the
+    best by Deb's rules on the tuning fitness ``fit`` and violation ``viol``."""
+    if exp.final_pick.active:
+        met = evaluate_batch(controller, genes, final_pick.scenarios(exp), exp.nominal,
+                             exp.options)
+        return final_pick.best_of(exp, *final_pick.score(exp, met))
+    return min(range(len(fit)), key=lambda j: deb_key(fit[j], viol[j]))
+
+
 def _evaluate(key, controller, genes, packed, nominal, options):
     """One task (top level, picklable): metrics of a block of runs on a block of scenarios."""
     return key, evaluate_batch(controller, genes, packed, nominal, options)
@@ -224,7 +237,8 @@ def study(exp: Experiment, runs: pd.DataFrame, draws: int, seed: int, n_jobs: in
     seed : int >= 0
     n_jobs : int >= 1; backend : 'threading' or 'loky' — the result does not depend on them
     success_tol : float — final e_pos threshold of success [m]
-    only_best : bool — evaluate only each controller's best run (lowest nominal fitness)
+    only_best : bool — evaluate only each controller's chosen run (``is_best``: the
+        ``[final_pick]`` pick, else the best by Deb's rules on the tuning fitness)
     chunk : int — draws per task
     progress : bool — a progress bar on a terminal; else one line per finished run on stderr
 
@@ -239,6 +253,9 @@ def study(exp: Experiment, runs: pd.DataFrame, draws: int, seed: int, n_jobs: in
                          f"{', '.join(STUDY_BACKENDS)}")
     if not (math.isfinite(success_tol) and success_tol > 0):
         raise ValueError(f"success_tol must be a finite number > 0, got {success_tol!r}")
+    if exp.final_pick.active and seed == exp.final_pick.draw_seed:
+        warnings.warn(f"robustness seed {seed} is the experiment's final_pick.draw_seed: the "
+                      "test plants may be those the gains were picked on", stacklevel=2)
     ctrl_order = [c for c in exp.controllers if c in set(runs.controller)]
     ctrl_order += [c for c in runs.controller.unique() if c not in ctrl_order]
     run_info = []
@@ -247,7 +264,7 @@ def study(exp: Experiment, runs: pd.DataFrame, draws: int, seed: int, n_jobs: in
         sub = runs[runs.controller == c]
         g = np.ascontiguousarray(sub[list(GENE_NAMES[c])].to_numpy(float))
         fit, viol = nominal_fitness(exp, c, g, with_violation=True)
-        best = min(range(len(fit)), key=lambda j: deb_key(fit[j], viol[j]))  # Deb's rules
+        best = _chosen(exp, c, g, fit, viol)
         keep = [best] if only_best else list(range(len(sub)))
         genes[c] = g[keep]
         for j in keep:

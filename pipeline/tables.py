@@ -86,6 +86,11 @@ OBJECTIVE_PREFIX = "obj_"
 PARETO_FIXED = ("run_id", "controller", "rank")
 PARETO_TAIL = ("violation", "feasible", "crowding")
 VALIDATION_COLUMNS = METRICS_COLUMNS + ("success",)
+# final_pick.parquet (experiments with [final_pick]): each run's candidates re-scored on the
+# selection's fresh plants, and which one the run chose (pipeline.study.final_pick).
+FINAL_PICK_COLUMNS = (("run_id", "controller", "seed", "candidate", "evaluation", "fitness",
+                      "violation", "pick_success", "pick_objective", "chosen")
+                     + ALL_GENES)
 
 
 def pareto_columns(objectives) -> tuple:
@@ -94,14 +99,18 @@ def pareto_columns(objectives) -> tuple:
             + ALL_GENES)
 
 
-def experiment_tables(nsga2: bool, objectives, validation: bool) -> dict:
-    """{table: columns} of a tune: :data:`TUNE_TABLES`, plus pareto (an NSGA-II run) and
-    validation (held-out scenarios), each only when the experiment has it."""
+def experiment_tables(nsga2: bool, objectives, validation: bool,
+                      final_pick: bool = False) -> dict:
+    """{table: columns} of a tune: :data:`TUNE_TABLES`, plus pareto (an NSGA-II run),
+    validation (held-out scenarios) and final_pick (the final pick on fresh plants), each only
+    when the experiment has it."""
     out = dict(TUNE_TABLES)
     if nsga2:
         out["pareto"] = pareto_columns(objectives)
     if validation:
         out["validation"] = VALIDATION_COLUMNS
+    if final_pick:
+        out["final_pick"] = FINAL_PICK_COLUMNS
     return out
 
 # robustness.parquet: the draw's plant (m [kg], I [kg m^2], d [m], r [m], L [m], disturbance
@@ -259,7 +268,8 @@ _OTHER = {
     "q0_x": ("m", "float64", "initial position x"), "q0_y": ("m", "float64", "initial position y"),
     "q0_theta": ("rad", "float64", "initial heading"),
     "T": ("s", "float64", "horizon"), "dt": ("s", "float64", "sample time"),
-    "is_best": ("", "bool", "True for each controller's best run of the tune"),
+    "is_best": ("", "bool", "True for each controller's chosen run of the tune ([final_pick] "
+                           "pick, else the best by Deb's rules)"),
     "run_fitness": ("-", "float64", "the run's best fitness in the tune"),
     "saturation": ("", "bool", "True: evaluated with wheel-torque saturation (and the motor "
                                "model, if the experiment has one)"),
@@ -284,6 +294,19 @@ _OTHER = {
     "feasible": ("", "bool", "True if the violation is 0"),
     "crowding": ("-", "float64", "NSGA-II crowding distance within the individual's front "
                                  "(inf at a front's ends)"),
+    "candidate": ("-", "int64", "the candidate's place in its run by Deb's rules on the tuning "
+                                "fitness (0 = the run's best)"),
+    "evaluation": ("-", "int64", "the candidate's index among its run's evaluations (the "
+                                 "evaluations table's rows of the run, in order)"),
+    "pick_success": ("-", "float64", "share of the selection's draw-scenarios (fresh "
+                                          "plants) with final_e_pos < final_pick.success_tol "
+                                          "and no divergence"),
+    "pick_objective": ("-", "float64", "the fitness metric on the selection's plants: "
+                                            "weighted sum over the scenarios, mean over the "
+                                            "draws"),
+    "chosen": ("", "bool", "True for the candidate the run chose: the lowest "
+                           "pick_objective among those with pick_success >= "
+                           "final_pick.min_success, else the most successful"),
 }
 
 

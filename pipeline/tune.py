@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import sys
 import time
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -28,6 +29,7 @@ from .parallel import BatchEvaluator
 from .resources import LOG_BYTES_PER_SAMPLE, check_memory
 from .robustness import SUCCESS_TOL
 from .storage import provenance, remove_stale_temporaries
+from .study import final_pick
 from .study.algorithms import get_algorithm
 from .study.objective import (
     ExperimentFitness,
@@ -39,6 +41,7 @@ from .study.state import RunState
 from .tables import (
     ALL_GENES,
     EVALUATIONS_COLUMNS,
+    FINAL_PICK_COLUMNS,
     GA_COLUMNS,
     GENERATIONS_COLUMNS,
     METRICS_COLUMNS,
@@ -65,8 +68,10 @@ from .tableset import (
 
 def run_key(exp: Experiment) -> str:
     """Hash of everything one run depends on (not the list of seeds or controllers, nor the
-    held-out validation scenarios, which never reach the fitness)."""
-    return exp.config_hash(exclude=("seeds", "controllers", "description", "validation"))
+    held-out validation scenarios, which never reach the fitness, nor the final selection,
+    which only picks among a finished run's evaluations)."""
+    return exp.config_hash(exclude=("seeds", "controllers", "description", "validation",
+                                    "final_pick"))
 
 
 @dataclass
@@ -113,8 +118,9 @@ def _metric_rows(exp: Experiment, rid: str, res: RunState, scenarios: list,
 
 
 def _run_tables(exp: Experiment, rid: str, res: RunState, scenarios: list,
-                held_out: list) -> dict:
-    """The rows one run contributes to each table (``held_out``: the validation scenarios)."""
+                held_out: list, picked: pd.DataFrame | None = None) -> dict:
+    """The rows one run contributes to each table (``held_out``: the validation scenarios;
+    ``picked``: the selection's candidates, :func:`pipeline.study.final_pick.select`)."""
     ga = exp.ga.as_dict()
     run = {"run_id": rid, "experiment": exp.name, "controller": res.controller,
            "seed": res.seed, "config_hash": exp.config_hash(), "algorithm": res.algorithm,
@@ -149,6 +155,12 @@ def _run_tables(exp: Experiment, rid: str, res: RunState, scenarios: list,
         val, _ = _metric_rows(exp, rid, res, held_out, trajectories=False)
         val["success"] = (val["final_e_pos"] < SUCCESS_TOL) & ~val["diverged"].astype(bool)
         out["validation"] = val
+    if exp.final_pick.active:  # an unfinished run has no pick yet: no rows
+        picked = pd.DataFrame(columns=FINAL_PICK_COLUMNS) if picked is None else picked
+        for g in ALL_GENES:
+            picked[g] = (genes[picked.evaluation.to_numpy(np.int64), names.index(g)]
+                         if g in names else np.nan)
+        out["final_pick"] = picked
     return out
 
 
@@ -288,7 +300,7 @@ def _tune_runs(exp: Experiment, out_dir: Path, algorithm, t0: float, *, n_jobs, 
     held_out = validation_scenarios(exp)
     result = TuneResult(exp, out_dir)
     tables = experiment_tables(exp.ga.algorithm == "nsga2", exp.fitness.objective_names,
-                               bool(held_out))
+                               bool(held_out), exp.final_pick.active)
     writer = TableWriter(out_dir, tuple(tables))
     parts = []
     meta = provenance(exp.to_dict(), experiment=exp.name, config_hash=exp.config_hash(),
@@ -296,9 +308,14 @@ def _tune_runs(exp: Experiment, out_dir: Path, algorithm, t0: float, *, n_jobs, 
                       execution={"n_jobs": n_jobs, "backend": backend})
     ref_points = {}  # NSGA-II: each run's fixed hypervolume reference point
     lines = progress and not sys.stderr.isatty()
+    sel_packed = (pack_scenarios(final_pick.scenarios(exp), exp.nominal)
+                  if exp.final_pick.active else None)
     for controller in exp.controllers:
-        with BatchEvaluator(controller, packed, exp.nominal, exp.options, n_jobs=n_jobs,
-                            backend=backend, scheduler=scheduler) as evaluator:
+        with (BatchEvaluator(controller, packed, exp.nominal, exp.options, n_jobs=n_jobs,
+                             backend=backend, scheduler=scheduler) as evaluator,
+              (nullcontext() if sel_packed is None else
+               BatchEvaluator(controller, sel_packed, exp.nominal, exp.options, n_jobs=n_jobs,
+                              backend=backend, scheduler=scheduler)) as sel_eval):
             (result.reference_fitness[controller],
              result.reference_diverged[controller]) = reference_fitness(exp, controller,
                                                                         evaluator)
@@ -312,9 +329,11 @@ def _tune_runs(exp: Experiment, out_dir: Path, algorithm, t0: float, *, n_jobs, 
                     res = algorithm(exp, controller, seed, fitness, run_key=key,
                                     checkpoint=out_dir / "checkpoints" / f"{rid}.pkl",
                                     resume=resume, stop_after=stop_after, progress=bar)
+                picked = (None if sel_eval is None or not res.finished
+                          else final_pick.select(exp, res, sel_eval, rid))
                 result.runs[rid] = res
-                parts.append(_typed(_run_tables(exp, rid, res, table_scenarios, held_out),
-                                    tables))
+                parts.append(_typed(_run_tables(exp, rid, res, table_scenarios, held_out,
+                                                picked), tables))
                 result.wall_s = time.perf_counter() - t0
                 if "ref_point" in res.algo_state:
                     ref_points[rid] = list(res.algo_state["ref_point"])
@@ -352,21 +371,28 @@ def _median_diverged(fitness: np.ndarray, diverged: np.ndarray) -> bool:
 
 def summary(result: TuneResult) -> str:
     """The closing table: best fitness per controller over the seeds, the thesis gains' fitness
-    on the same scenarios, and the best gains."""
+    on the same scenarios, and the best gains (with ``[final_pick]``: the run the selection
+    chooses, its fitness and gains)."""
     exp = result.experiment
     runs = result.tables["runs"]
+    picks = result.tables.get("final_pick") if exp.final_pick.active else None
+    word = "best" if picks is None else "chosen"
     rows, lines = [], []
     for c in exp.controllers:
         r = runs[runs["controller"] == c]
         div = np.array([result.runs[rid].best_diverged for rid in r["run_id"]])
         fit = r["best_fitness"].to_numpy(float)
-        i = int(np.argmin(fit))
+        if picks is not None and picks.run_id.isin(set(r.run_id)).any():
+            i = int(np.flatnonzero(r.run_id.to_numpy()
+                                   == final_pick.chosen_run(exp, picks, r.run_id))[0])
+        else:
+            i = int(np.argmin(fit))
         best = r.iloc[i]
         rows.append({"controller": c, "runs": len(r), "finished": int(r["finished"].sum()),
                      "median_best": _fmt_fitness(float(np.median(fit)),
                                                  _median_diverged(fit, div)),
-                     "best": _fmt_fitness(float(best["best_fitness"]), bool(div[i])),
-                     "best_seed": int(best["seed"]),
+                     word: _fmt_fitness(float(best["best_fitness"]), bool(div[i])),
+                     f"{word}_seed": int(best["seed"]),
                      "thesis_gains": _fmt_fitness(result.reference_fitness[c],
                                                   result.reference_diverged[c])
                      + ("" if c in ("afsmc", "smc") else " (textbook)")})
@@ -374,7 +400,7 @@ def summary(result: TuneResult) -> str:
         lines.append(f"  {c} (seed {int(best['seed'])}): {genes}")
     table = pd.DataFrame(rows).to_string(index=False)
     return (f"experiment {exp.name} ({exp.fitness.metric}, config {exp.config_hash()}), "
-            f"wall {result.wall_s:.1f} s\n{table}\nbest gains:\n" + "\n".join(lines))
+            f"wall {result.wall_s:.1f} s\n{table}\n{word} gains:\n" + "\n".join(lines))
 
 
 def tables_line(result: TuneResult) -> str:

@@ -1,5 +1,19 @@
-"""`twmr report`'s arguments and its run: argparse only; the work is in :mod:`.build`, imported
-when the command runs (so that ``--help`` does not load the simulator)."""
+"""Build the report from the tune results: report/README.md with its tables and figures.
+
+Reads the experiment folders under --results: the main experiment (--config; tuned first when
+--results holds nothing for it, unless --no-tune) and, when present, the saturated,
+thesis_best and real_robot tunes, robustness.parquet tables and results/tuners (which
+`make report` produces). Writes into --out: README.md (the sections: setup, tuning, tracking
+against the thesis's reported numbers, controllers, robustness, tuners, the real robot),
+tables/*.csv (every table the page shows) and figures/*.png.
+
+examples:
+  twmr report
+  twmr report --results results --out report --no-tune
+"""
+
+# argparse only; the work is in .build, imported when the command runs (so that --help does not
+# load the simulator).
 
 from __future__ import annotations
 

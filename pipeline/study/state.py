@@ -147,6 +147,9 @@ class RunState:
     eval_violation : list of (n,) arrays, one per generation — the total constraint violation
         of every evaluated individual (0: feasible; empty in a checkpoint made before it)
     algorithm : str — the name in :data:`pipeline.study.algorithms.ALGORITHMS` that made it
+    chosen : int — the index (in :meth:`evaluations` order) of the run's chosen gains when the
+        final selection (:mod:`pipeline.study.final_pick`) picked them; -1: the hall of fame's
+        best. ``best_genes``, ``best_fitness`` and ``best_diverged`` are the chosen ones.
     """
 
     controller: str
@@ -167,18 +170,25 @@ class RunState:
     algo_state: dict = field(default_factory=dict)
     algorithm: str = "ga"
     eval_violation: list = field(default_factory=list)
+    chosen: int = -1
 
     @property
     def best_genes(self) -> np.ndarray:
+        if self.chosen >= 0:
+            return np.concatenate(self.eval_genes)[self.chosen].astype(float)
         return np.array(self.hof[0], dtype=float)
 
     @property
     def best_fitness(self) -> float:
+        if self.chosen >= 0:
+            return float(self.evaluations()[2][self.chosen])
         return float(self.hof[0].fitness.values[0])
 
     @property
     def best_diverged(self) -> bool:
-        """Whether some fitness scenario of the best individual diverged."""
+        """Whether some fitness scenario of the best (or chosen) individual diverged."""
+        if self.chosen >= 0:
+            return bool(np.concatenate(self.eval_diverged)[self.chosen])
         return bool(getattr(self.hof[0], "diverged", False))
 
     @property

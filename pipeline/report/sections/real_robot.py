@@ -21,6 +21,7 @@ from twmr_core.params import GENE_NAMES
 
 from ...config import experiment_from_dict
 from ...robustness import OUT_FILE, SUCCESS_TOL, summarize
+from ...study import final_pick
 from ...study.constraints import deb_key
 from ...study.objective import nominal_scenarios
 from ...tableset import read_tables, table_meta
@@ -49,13 +50,33 @@ def run_violations(runs: pd.DataFrame, evaluations: pd.DataFrame) -> pd.Series:
     return runs.run_id.map(viol)
 
 
-def chosen_runs(runs: pd.DataFrame, evaluations: pd.DataFrame) -> pd.DataFrame:
-    """Each controller's chosen run: the best by Deb's rules over the runs' chosen gains
-    (a feasible run first, then the lower fitness; else the smaller violation)."""
+def chosen_runs(runs: pd.DataFrame, evaluations: pd.DataFrame, exp=None,
+                picks: pd.DataFrame | None = None) -> pd.DataFrame:
+    """Each controller's chosen run: with a selection table ``picks`` (and its experiment
+    ``exp``) the run :func:`pipeline.study.final_pick.chosen_run` picks on the selection's
+    plants; else the best by Deb's rules over the runs' chosen gains (a feasible run first,
+    then the lower fitness; else the smaller violation)."""
     r = runs.assign(violation=run_violations(runs, evaluations))
-    pick = [min(sub.index, key=lambda i: deb_key(r.best_fitness[i], r.violation[i]))
-            for _, sub in r.groupby("controller", sort=False)]
+    if picks is not None:
+        ids = [final_pick.chosen_run(exp, picks, sub.run_id)
+               for _, sub in r.groupby("controller", sort=False)]
+        pick = [r.index[r.run_id == rid][0] for rid in ids]
+    else:
+        pick = [min(sub.index, key=lambda i: deb_key(r.best_fitness[i], r.violation[i]))
+                for _, sub in r.groupby("controller", sort=False)]
     return r.loc[pick].reset_index(drop=True)
+
+
+def _choice_text(exp, picks) -> str:
+    """How each controller's run was chosen, in words."""
+    if picks is None:
+        return "Each controller's chosen run is its Deb-best seed"
+    sel = exp.final_pick
+    return (f"Each run's gains were picked among its {sel.candidates} best candidates on "
+            f"{sel.draws} fresh perturbed plants (final_pick.draw_seed = {sel.draw_seed}, held "
+            f"out from the tuning and the robustness draws): the lowest objective among those "
+            f"that succeed on at least {pct(sel.min_success)} of the draw-scenarios (final "
+            f"e_pos < {sel.success_tol:g} m), and each controller's run by the same rule")
 
 
 def _points(exp, runs: pd.DataFrame, pareto: pd.DataFrame,
@@ -152,13 +173,14 @@ def section_real_robot(doc, results: Path, name: str = NAME) -> None:
     name : the experiment folder
     """
     folder = Path(results) / name
-    names = ("runs", "evaluations", "metrics", "validation") + (
-        ("pareto",) if (folder / "pareto.parquet").exists() else ())
+    names = ("runs", "evaluations", "metrics", "validation") + tuple(
+        t for t in ("pareto", "final_pick") if (folder / f"{t}.parquet").exists())
     t = read_tables(folder, names, columns={"evaluations": ["run_id", "fitness", "violation"]})
     runs, evaluations, metrics, validation = (t["runs"], t["evaluations"], t["metrics"],
                                               t["validation"])
     exp = experiment_from_dict(table_meta(folder)["config"], str(folder / "runs.parquet"))
-    chosen = chosen_runs(runs, evaluations)
+    picks = t.get("final_pick")
+    chosen = chosen_runs(runs, evaluations, exp, picks)
     f = exp.fitness
     doc.p(f"Experiment `{name}` ({exp.source}): controllers {', '.join(exp.controllers)}, "
           f"seeds {', '.join(map(str, exp.seeds))}; the plant limits |τ| ≤ "
@@ -166,8 +188,16 @@ def section_real_robot(doc, results: Path, name: str = NAME) -> None:
           f"with robust = '{f.robust}' over K = {f.draws} perturbed plants (the same for every "
           f"individual), constraints {', '.join(f.constraints) or 'none'} by Deb's rules, "
           f"algorithm '{exp.ga.algorithm}'; {len(exp.validation)} held-out validation "
-          "scenarios that the fitness never sees. Each controller's chosen run is its Deb-best "
-          f"seed: {', '.join(chosen.run_id)}.")
+          "scenarios that the fitness never sees. " + _choice_text(exp, picks)
+          + f": {', '.join(chosen.run_id)}.")
+    if picks is not None:
+        doc.table("real_robot_final_pick", picks[picks.chosen][
+            ["run_id", "candidate", "fitness", "violation", "pick_success",
+             "pick_objective"]],
+            caption="The final selection: each run's chosen candidate (its place by Deb's rules "
+                    "on the tuning fitness), its tuning fitness and violation, and its success "
+                    "share and objective on the selection's fresh plants:",
+            formats={"pick_success": pct})
     if "pareto" in t:
         pf = Path(results) / PARETO_NAME
         front = (read_tables(pf, ("pareto",))["pareto"] if (pf / "pareto.parquet").exists()

@@ -1,0 +1,146 @@
+"""The final pick of a run's gains on fresh perturbed plants (``[final_pick]``).
+
+A robust fitness scores every individual on the same K tuning plants, and an optimiser that
+minimises it fits those K plants: the best individual of a run is the one that is luckiest
+on them, not necessarily the most robust one. This module is the held-out step a control
+engineer adds before trusting a gain set:
+
+1. :func:`candidates`: the run's ``final_pick.candidates`` best distinct evaluations, ordered
+   by Deb's rules on the tuning fitness and violation;
+2. :func:`score`: each simulated on the ``final_pick.draws`` plants of :func:`scenarios`
+   (drawn from ``final_pick.draw_seed``, never the tuning draws): the share of draw-scenarios
+   that succeed (final e_pos < ``success_tol``, not diverged) and the objective (the fitness
+   metric, weighted over the scenarios, mean over the draws);
+3. :func:`pick_key`: a candidate that succeeds on at least ``min_success`` of them qualifies;
+   the chosen one is the qualifying candidate with the lowest objective, or, if none
+   qualifies, the most successful one.
+
+:func:`select` runs the three for one finished run and records the pick in the
+:class:`pipeline.study.state.RunState` (``chosen``), so that every table of the run (runs,
+metrics, trajectories, validation) shows the chosen gains. The same :func:`pick_key` picks a
+controller's run across seeds (:func:`pipeline.robustness.study`, the report). Everything is
+deterministic: the pick depends on the run's evaluations and the selection draws only, not
+on n_jobs, the backend or a resume.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pandas as pd
+
+from twmr_core.metrics import M_DIVERGED, M_FINAL
+
+from ..config import Experiment
+from ..uncertainty import draw_scenarios
+from .constraints import deb_key
+from .objective import aggregate, base_scenarios
+
+
+def scenarios(exp: Experiment) -> list:
+    """The selection's draw-scenarios: ``final_pick.draws`` perturbed copies of the base
+    scenarios (draw-major, with the fitness's disturbance model), drawn from
+    ``default_rng(final_pick.draw_seed)``."""
+    rng = np.random.default_rng(exp.final_pick.draw_seed)
+    return draw_scenarios(exp, base_scenarios(exp), rng, exp.final_pick.draws)
+
+
+def _scoring_experiment(exp: Experiment) -> Experiment:
+    """``exp`` with the fitness aggregated as the mean over the selection's draws."""
+    return replace(exp, fitness=replace(exp.fitness, robust="mean",
+                                        draws=exp.final_pick.draws, resample="never"))
+
+
+def score(exp: Experiment, metrics) -> tuple:
+    """Success share and objective of each candidate from its metrics on :func:`scenarios`.
+
+    Parameters
+    ----------
+    exp : Experiment
+    metrics : ndarray, shape (n, draws * n_scenarios, N_METRICS)
+
+    Returns
+    -------
+    success : ndarray (n,) — share of draw-scenarios with final e_pos < success_tol and no
+        divergence [-]
+    objective : ndarray (n,) — the fitness metric, weighted over the scenarios, mean over
+        the draws (a diverged scenario counts as the controller's penalty)
+    """
+    metrics = np.asarray(metrics, dtype=float)
+    ok = (metrics[..., M_FINAL] < exp.final_pick.success_tol) & (metrics[..., M_DIVERGED] == 0)
+    return ok.mean(axis=1), aggregate(_scoring_experiment(exp), metrics)
+
+
+def pick_key(success: float, objective: float, min_success: float) -> tuple:
+    """Sort key of the pick (smallest is chosen): qualifying candidates (success >=
+    ``min_success``) by objective, then the others by decreasing success, then objective."""
+    if success >= min_success:
+        return (0, 0.0, objective)
+    return (1, -success, objective)
+
+
+def candidates(res, n: int) -> np.ndarray:
+    """Indices (in :meth:`RunState.evaluations` order) of the run's ``n`` best distinct
+    evaluations by Deb's rules (a feasible one first, by fitness; then by violation); ties
+    keep the order of evaluation."""
+    _, genes, fit, _ = res.evaluations()
+    viol = res.violations()
+    order = sorted(range(len(fit)), key=lambda i: deb_key(fit[i], viol[i]))
+    picked, seen = [], set()
+    for i in order:
+        key = genes[i].tobytes()
+        if key not in seen:
+            seen.add(key)
+            picked.append(i)
+            if len(picked) == n:
+                break
+    return np.array(picked, dtype=np.int64)
+
+
+def select(exp: Experiment, res, evaluator, run_id: str) -> pd.DataFrame:
+    """Pick the chosen gains of the finished run ``res`` and record them in ``res.chosen``.
+
+    Parameters
+    ----------
+    exp : Experiment — with ``final_pick.active``
+    res : RunState — a run of ``exp``
+    evaluator : callable — genes (n, n_genes) -> metrics on :func:`scenarios` (e.g. a
+        :class:`pipeline.parallel.BatchEvaluator` on them)
+    run_id : str
+
+    Returns
+    -------
+    DataFrame — one row per candidate (the columns of the final_pick table but the genes'):
+    run_id, controller, seed, candidate (0 = best on the tuning fitness), evaluation (its
+    index in the run's evaluations), fitness, violation, pick_success,
+    pick_objective, chosen
+    """
+    idx = candidates(res, exp.final_pick.candidates)
+    _, genes, fit, _ = res.evaluations()
+    viol = res.violations()
+    success, objective = score(exp, evaluator(np.ascontiguousarray(genes[idx])))
+    best = best_of(exp, success, objective)
+    res.chosen = int(idx[best])
+    return pd.DataFrame({"run_id": run_id, "controller": res.controller, "seed": res.seed,
+                         "candidate": np.arange(len(idx), dtype=np.int64), "evaluation": idx,
+                         "fitness": fit[idx], "violation": viol[idx],
+                         "pick_success": success, "pick_objective": objective,
+                         "chosen": np.arange(len(idx)) == best})
+
+
+def best_of(exp: Experiment, success, objective) -> int:
+    """Index of the candidate (or run) :func:`pick_key` chooses, given their selection
+    scores."""
+    return min(range(len(success)), key=lambda j: pick_key(success[j], objective[j],
+                                                          exp.final_pick.min_success))
+
+
+def chosen_run(exp: Experiment, table: pd.DataFrame, run_ids) -> str:
+    """The run among ``run_ids`` that :func:`pick_key` chooses, from the ``chosen`` rows of a
+    final_pick table (:func:`select`'s rows of those runs)."""
+    rows = table[table.chosen & table.run_id.isin(set(run_ids))].reset_index(drop=True)
+    if rows.empty:
+        raise ValueError("the final_pick table has no chosen candidate of these runs")
+    return str(rows.run_id[best_of(exp, rows.pick_success.to_numpy(float),
+                                   rows.pick_objective.to_numpy(float))])
