@@ -253,8 +253,8 @@ class FinalPickSettings:
     qualifies, the one that succeeds most often. The same rule picks each controller's run
     across seeds (``twmr robustness``, the report).
 
-    candidates : int — per run; 0 turns the selection off (the run's best is its chosen gains)
-    draws : int — perturbed plants of the selection [-]
+    candidates : int — per run; 0 turns the final pick off (the run's best is its chosen gains)
+    draws : int — perturbed plants of the final pick [-]
     draw_seed : int — seeds them; must differ from ``fitness.draw_seed`` (the tuning plants)
         and ``fitness.draw_seed + 1`` (the test plants of ``twmr robustness``'s default seed)
     min_success : float — the share of successful draw-scenarios that qualifies [-]

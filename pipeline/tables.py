@@ -87,7 +87,7 @@ PARETO_FIXED = ("run_id", "controller", "rank")
 PARETO_TAIL = ("violation", "feasible", "crowding")
 VALIDATION_COLUMNS = METRICS_COLUMNS + ("success",)
 # final_pick.parquet (experiments with [final_pick]): each run's candidates re-scored on the
-# selection's fresh plants, and which one the run chose (pipeline.study.final_pick).
+# final pick's fresh plants, and which one the run chose (pipeline.study.final_pick).
 FINAL_PICK_COLUMNS = (("run_id", "controller", "seed", "candidate", "evaluation", "fitness",
                       "violation", "pick_success", "pick_objective", "chosen")
                      + ALL_GENES)
@@ -298,10 +298,10 @@ _OTHER = {
                                 "fitness (0 = the run's best)"),
     "evaluation": ("-", "int64", "the candidate's index among its run's evaluations (the "
                                  "evaluations table's rows of the run, in order)"),
-    "pick_success": ("-", "float64", "share of the selection's draw-scenarios (fresh "
+    "pick_success": ("-", "float64", "share of the final pick's draw-scenarios (fresh "
                                           "plants) with final_e_pos < final_pick.success_tol "
                                           "and no divergence"),
-    "pick_objective": ("-", "float64", "the fitness metric on the selection's plants: "
+    "pick_objective": ("-", "float64", "the fitness metric on the final pick's plants: "
                                             "weighted sum over the scenarios, mean over the "
                                             "draws"),
     "chosen": ("", "bool", "True for the candidate the run chose: the lowest "

@@ -120,7 +120,7 @@ def _metric_rows(exp: Experiment, rid: str, res: RunState, scenarios: list,
 def _run_tables(exp: Experiment, rid: str, res: RunState, scenarios: list,
                 held_out: list, picked: pd.DataFrame | None = None) -> dict:
     """The rows one run contributes to each table (``held_out``: the validation scenarios;
-    ``picked``: the selection's candidates, :func:`pipeline.study.final_pick.select`)."""
+    ``picked``: the final pick's candidates, :func:`pipeline.study.final_pick.select`)."""
     ga = exp.ga.as_dict()
     run = {"run_id": rid, "experiment": exp.name, "controller": res.controller,
            "seed": res.seed, "config_hash": exp.config_hash(), "algorithm": res.algorithm,
@@ -371,7 +371,7 @@ def _median_diverged(fitness: np.ndarray, diverged: np.ndarray) -> bool:
 
 def summary(result: TuneResult) -> str:
     """The closing table: best fitness per controller over the seeds, the thesis gains' fitness
-    on the same scenarios, and the best gains (with ``[final_pick]``: the run the selection
+    on the same scenarios, and the best gains (with ``[final_pick]``: the run the final pick
     chooses, its fitness and gains)."""
     exp = result.experiment
     runs = result.tables["runs"]

@@ -21,7 +21,7 @@ and [noise]) replaces those sections of the experiment.
 Writes <results>/robustness.parquet atomically: one row per run x condition x draw x scenario
 with the SPEC §8 metrics, the draw's plant (m [kg], I [kg m^2], d [m], r [m], L [m]), the run's
 nominal fitness (recomputed on the experiment's fitness scenarios), is_best (each controller's
-chosen run: with [final_pick] the pick on the selection's plants, else the best by Deb's rules
+chosen run: with [final_pick] the pick on the final pick's plants, else the best by Deb's rules
 on the nominal fitness) and success = (final_e_pos < --success-tol and not
 diverged). The same seed gives the same table, for any --n-jobs and backend.
 

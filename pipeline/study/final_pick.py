@@ -19,7 +19,7 @@ engineer adds before trusting a gain set:
 :class:`pipeline.study.state.RunState` (``chosen``), so that every table of the run (runs,
 metrics, trajectories, validation) shows the chosen gains. The same :func:`pick_key` picks a
 controller's run across seeds (:func:`pipeline.robustness.study`, the report). Everything is
-deterministic: the pick depends on the run's evaluations and the selection draws only, not
+deterministic: the pick depends on the run's evaluations and the final pick's draws only, not
 on n_jobs, the backend or a resume.
 """
 

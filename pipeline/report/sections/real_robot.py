@@ -52,8 +52,8 @@ def run_violations(runs: pd.DataFrame, evaluations: pd.DataFrame) -> pd.Series:
 
 def chosen_runs(runs: pd.DataFrame, evaluations: pd.DataFrame, exp=None,
                 picks: pd.DataFrame | None = None) -> pd.DataFrame:
-    """Each controller's chosen run: with a selection table ``picks`` (and its experiment
-    ``exp``) the run :func:`pipeline.study.final_pick.chosen_run` picks on the selection's
+    """Each controller's chosen run: with a final_pick table ``picks`` (and its experiment
+    ``exp``) the run :func:`pipeline.study.final_pick.chosen_run` picks on the final pick's
     plants; else the best by Deb's rules over the runs' chosen gains (a feasible run first,
     then the lower fitness; else the smaller violation)."""
     r = runs.assign(violation=run_violations(runs, evaluations))
@@ -194,9 +194,9 @@ def section_real_robot(doc, results: Path, name: str = NAME) -> None:
         doc.table("real_robot_final_pick", picks[picks.chosen][
             ["run_id", "candidate", "fitness", "violation", "pick_success",
              "pick_objective"]],
-            caption="The final selection: each run's chosen candidate (its place by Deb's rules "
-                    "on the tuning fitness), its tuning fitness and violation, and its success "
-                    "share and objective on the selection's fresh plants:",
+            caption="The final pick: each run's chosen candidate (its place by Deb's rules on "
+                    "the tuning fitness), its tuning fitness and violation, and its success "
+                    "share and objective on the pick's fresh plants:",
             formats={"pick_success": pct})
     if "pareto" in t:
         pf = Path(results) / PARETO_NAME
