@@ -39,7 +39,7 @@ from .objective import aggregate, base_scenarios
 
 
 def scenarios(exp: Experiment) -> list:
-    """The selection's draw-scenarios: ``final_pick.draws`` perturbed copies of the base
+    """The final pick's draw-scenarios: ``final_pick.draws`` perturbed copies of the base
     scenarios (draw-major, with the fitness's disturbance model), drawn from
     ``default_rng(final_pick.draw_seed)``."""
     rng = np.random.default_rng(exp.final_pick.draw_seed)
@@ -47,7 +47,7 @@ def scenarios(exp: Experiment) -> list:
 
 
 def _scoring_experiment(exp: Experiment) -> Experiment:
-    """``exp`` with the fitness aggregated as the mean over the selection's draws."""
+    """``exp`` with the fitness aggregated as the mean over the final pick's draws."""
     return replace(exp, fitness=replace(exp.fitness, robust="mean",
                                         draws=exp.final_pick.draws, resample="never"))
 
