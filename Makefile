@@ -19,7 +19,7 @@ WARMUP ?= 1
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m pip install --quiet -e '.[dev,peers]'
 	@if [ "$(WARMUP)" != 0 ]; then $(BIN)/python -m twmr_core.warmup; fi
 	@touch $(STAMP)
 

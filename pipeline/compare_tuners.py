@@ -28,12 +28,13 @@ import pandas as pd
 
 from twmr_core import pack_scenarios
 
+from . import peers
 from .config import Experiment
 from .errors import UserError
 from .parallel import BatchEvaluator
 from .report.figures.tuners import convergence_figure
 from .storage import provenance, write_table
-from .study.algorithms import SINGLE_OBJECTIVE, get_algorithm
+from .study.algorithms import ALGORITHMS, SINGLE_OBJECTIVE, get_algorithm
 from .study.algorithms.driver import budget
 from .study.objective import ExperimentFitness, fitness_scenarios
 
@@ -153,8 +154,8 @@ def compare_tuners(exp: Experiment, out: str | Path = "results/tuners", *, algor
         ga.generations`` evaluations per run, see :func:`with_budget`) of the comparison
     out : path — the folder of the two files (made if missing)
     algorithms : sequence of str, optional — names in the registry
-        :data:`pipeline.study.algorithms.ALGORITHMS` (default: :data:`COMPARED`, the
-        single-objective ones)
+        :data:`pipeline.study.algorithms.ALGORITHMS` or :data:`pipeline.peers.PEERS` (default:
+        :data:`COMPARED`, the single-objective ones, and the peers that are installed)
     n_jobs, backend, scheduler : how each batch is split (see pipeline.parallel); the results
         do not depend on them
 
@@ -164,13 +165,12 @@ def compare_tuners(exp: Experiment, out: str | Path = "results/tuners", *, algor
 
     Raises
     ------
-    UserError — an unknown algorithm (the message names the allowed ones)
+    UserError — an unknown algorithm (the message names the allowed ones), or a peer whose
+        package is not installed
     """
-    names = list(COMPARED) if algorithms is None else list(dict.fromkeys(algorithms))
-    try:
-        runs = {name: get_algorithm(name) for name in names}
-    except ValueError as exc:
-        raise UserError(str(exc)) from None
+    names = (list(COMPARED) + list(peers.available()) if algorithms is None
+             else list(dict.fromkeys(algorithms)))
+    runs = {name: _runner(name) for name in names}
     n_max = budget(exp)
     packed = pack_scenarios(fitness_scenarios(exp), exp.nominal)
     parts = []
@@ -194,6 +194,17 @@ def compare_tuners(exp: Experiment, out: str | Path = "results/tuners", *, algor
                            execution={"n_jobs": n_jobs, "backend": backend}))
     convergence_figure(table, out_dir / "tuners.png", exp.fitness.metric)
     return table
+
+
+def _runner(name: str):
+    """The run function of a built-in algorithm or a peer (:mod:`pipeline.peers`)."""
+    if name in peers.PEERS:
+        return peers.runner(name)
+    try:
+        return get_algorithm(name)
+    except ValueError:
+        raise UserError(f"unknown algorithm {name!r}; choose one of "
+                        f"{', '.join(list(ALGORITHMS) + list(peers.PEERS))}") from None
 
 
 def checkpoints(n_max: int) -> tuple:

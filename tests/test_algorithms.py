@@ -8,6 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from pipeline import peers
 from pipeline.cli.compare_tuners import parse_seeds
 from pipeline.compare_tuners import (
     COMPARED,
@@ -246,14 +247,15 @@ def test_compare_tuners_writes_the_table_with_the_right_shape(tmp_path):
     assert tuple(table.columns) == TUNERS_COLUMNS and (table["budget"] == 18).all()
     assert (tmp_path / "tuners.png").stat().st_size > 0
     runs = table.groupby(["algorithm", "seed"])
-    assert set(table["algorithm"]) == set(COMPARED) and runs.ngroups == 2 * len(COMPARED)
+    names = list(COMPARED) + list(peers.available())  # the installed peers run by default
+    assert set(table["algorithm"]) == set(names) and runs.ngroups == 2 * len(names)
     assert (runs["n_evals"].max() <= 18).all()
     assert (runs["n_evals"].max().drop("ga", level=0) == 18).all()
     assert runs["best"].apply(lambda b: (np.diff(b.to_numpy()) <= 0).all()).all()
     at = best_at(table, 6)
-    assert len(at) == 2 * len(COMPARED)
+    assert len(at) == 2 * len(names)
     st = summary_table(table)
-    assert list(st["evals"].unique()) == [6, 12, 18] and len(st) == 3 * len(COMPARED)
+    assert list(st["evals"].unique()) == [6, 12, 18] and len(st) == 3 * len(names)
     assert st.loc[st["algorithm"] == "ga", "p_vs_ga"].isna().all()
     assert st.loc[st["algorithm"] != "ga", "p_vs_ga"].between(0, 1).all()
     text = summary(table)

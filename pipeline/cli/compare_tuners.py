@@ -2,7 +2,9 @@
 
 Runs every single-objective algorithm of the registry (ga: the thesis's genetic algorithm; cmaes:
 active CMA-ES with IPOP restarts; jade: adaptive differential evolution with surrogate
-screening; nsga2 only when --algorithms names it) for every controller and seed, on the fitness
+screening; nsga2 only when --algorithms names it), and, where Optuna is installed (the `peers`
+extra, which `make install` installs), the outside reference optuna_cmaes (Optuna's
+CmaEsSampler on the experiment's bounds), for every controller and seed, on the fitness
 `twmr tune` uses (the experiment's aggregate over its fitness scenarios, through the fast
 kernel), each run with the same budget of evaluations
 (default: ga.population x ga.generations, 900 for the thesis; one evaluation is one gene vector
@@ -76,7 +78,8 @@ def add_arguments(p):
                    help="override the experiment's controllers (afsmc, smc, kanayama)")
     p.add_argument("--algorithms", nargs="+", metavar="NAME",
                    help="algorithms to compare (default: the single-objective ones, "
-                        f"{', '.join(SINGLE_OBJECTIVE)})")
+                        f"{', '.join(SINGLE_OBJECTIVE)}, and optuna_cmaes where Optuna is "
+                        "installed)")
     p.add_argument("--budget", type=int, default=None, metavar="N",
                    help="evaluations per run, a multiple of ga.population (default: "
                         "ga.population x ga.generations)")

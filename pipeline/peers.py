@@ -1,0 +1,107 @@
+"""Outside optimisers run by ``twmr compare-tuners`` as references (the ``peers`` extra).
+
+``optuna_cmaes`` is Optuna's ``CmaEsSampler`` (the best peer of issue 10's independent
+benchmark) on the identical fitness: each trial suggests every gene with
+``suggest_float(gene, lo, hi)`` on the experiment's bounds, as a user of Optuna would write it,
+and the trials go through the same :func:`pipeline.study.algorithms.driver.run_ask_tell` loop
+as the built-in algorithms, so the budget, the evaluation count, the batches through the fast
+kernel and the tables are the same. The first trial is Optuna's independent (random) sample,
+then each batch is one CMA-ES generation (Optuna's default population, 4 + 3 ln n), asked
+together and told together. The sampler is seeded with the run's seed, so a run is the same
+for any n_jobs and backend. Peers are not in the algorithm registry (``twmr tune`` does not
+offer them): they are references, not tuners this project maintains.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import UserError
+from .study.algorithms.driver import run_ask_tell
+
+PEERS = ("optuna_cmaes",)
+
+
+def available() -> tuple:
+    """The peers whose package is installed."""
+    try:
+        import optuna  # noqa: F401
+    except ImportError:
+        return ()
+    return PEERS
+
+
+class OptunaCMAES:
+    """Optuna's CmaEsSampler behind the ask/tell core contract of
+    :mod:`pipeline.study.algorithms.driver`.
+
+    Parameters
+    ----------
+    bounds : ndarray, shape (n, 2) — the genes' lo, hi
+    seed : int — the sampler's seed
+    state : dict, optional — a :attr:`state` to continue from: its batches are asked and told
+        again, which rebuilds the same sampler state (Optuna's study itself is not picklable
+        data)
+
+    Attributes
+    ----------
+    state : dict — ``batches``: every (points in [0, 1]^n, fitness) pair told so far
+    """
+
+    def __init__(self, bounds: np.ndarray, seed: int, state: dict | None = None):
+        import optuna
+
+        optuna.logging.set_verbosity(optuna.logging.WARNING)
+        self._bounds = np.asarray(bounds, dtype=float)
+        sampler = optuna.samplers.CmaEsSampler(seed=int(seed))
+        self._study = optuna.create_study(sampler=sampler, direction="minimize")
+        self._popsize = 4 + int(np.floor(3 * np.log(len(self._bounds))))
+        self._trials, self._u = [], None
+        self.state = {"batches": []}
+        for u, fit in (state or {}).get("batches", []):
+            if not np.array_equal(self.ask(len(u)), u):
+                raise ValueError("the Optuna peer did not replay its checkpoint exactly")
+            self.tell(fit)
+
+    def ask(self, k: int) -> np.ndarray:
+        """At most ``k`` points of [0, 1]^n: one trial first, then one CMA-ES generation."""
+        lo, hi = self._bounds[:, 0], self._bounds[:, 1]
+        m = min(int(k), 1 if not self.state["batches"] else self._popsize)
+        self._trials = [self._study.ask() for _ in range(m)]
+        x = np.array([[t.suggest_float(f"g{i}", lo[i], hi[i]) for i in range(len(lo))]
+                      for t in self._trials])
+        span = np.where(hi > lo, hi - lo, 1.0)
+        self._u = np.clip((x - lo) / span, 0.0, 1.0)
+        return self._u
+
+    def tell(self, fitness) -> None:
+        """The fitness of the last :meth:`ask`'s points (a diverged run's penalty included)."""
+        fit = np.asarray(fitness, dtype=float)
+        for trial, f in zip(self._trials, fit, strict=True):
+            self._study.tell(trial, float(f))
+        self.state["batches"].append((self._u, fit.copy()))
+        self._trials, self._u = [], None
+
+
+def runner(name: str):
+    """The contract's ``run`` function of peer ``name`` (see
+    :mod:`pipeline.study.algorithms`).
+
+    Raises
+    ------
+    UserError — ``name`` is not a peer, or its package is not installed
+    """
+    if name not in PEERS:
+        raise UserError(f"unknown peer {name!r}; choose one of {', '.join(PEERS)}")
+    if name not in available():
+        raise UserError(f"{name} needs Optuna: pip install -e '.[peers]'")
+
+    def run(exp, controller: str, seed: int, fitness, *, run_key: str = "", checkpoint=None,
+            resume: bool = False, stop_after=None, progress=None):
+        bounds = exp.bounds_array(controller)
+        return run_ask_tell(exp, controller, seed, fitness, name,
+                            lambda n, s, state: OptunaCMAES(bounds, s, state),
+                            run_key=run_key, checkpoint=checkpoint, resume=resume,
+                            stop_after=stop_after, progress=progress)
+
+    return run
