@@ -220,8 +220,29 @@ def run_fast(code: int, gains: np.ndarray, copt: np.ndarray, membership: np.ndar
         across generations: starting a pool costs about a millisecond); by default a pool is
         made for this call
     """
-    args = (code, np.ascontiguousarray(gains, dtype=float), copt, membership, nom, packed.plants,
-            packed.q0s, packed.dts, packed.ns, packed.refs, packed.dists, out)
+    gains = np.ascontiguousarray(gains, dtype=float)
+    redo = np.zeros((gains.shape[0], packed.n_scenarios), dtype=np.bool_)
+    args = (code, gains, copt, membership, nom, packed.plants, packed.q0s, packed.dts, packed.ns,
+            packed.refs, packed.dists, out, redo)
     n_items = fast.n_work_items(gains.shape[0], packed.n_scenarios)
-    return sum(int(r) for r in split_over_threads(
+    n_redo = sum(int(r) for r in split_over_threads(
         lambda lo, hi: blocks._fast_batch(*args, lo, hi), n_items, n_threads, executor))
+    if n_redo:
+        _redo_with_reference(code, gains, copt, membership, nom, packed, out, redo)
+    return n_redo
+
+
+def _redo_with_reference(code, gains, copt, membership, nom, packed, out, redo):
+    """Make the runs flagged in ``redo`` (n_ind, n_scen) with the reference batch kernel, one
+    call per scenario, with the argument types of every other ``_batch`` call (C-contiguous
+    slices), so that no second specialisation of it is compiled."""
+    for s in range(packed.n_scenarios):
+        idx = np.flatnonzero(redo[:, s])
+        if idx.size == 0:
+            continue
+        one = slice(s, s + 1)
+        part = np.zeros((idx.size, 1, N_METRICS))
+        _batch(code, gains[idx], copt, membership, nom, packed.plants[one], packed.q0s[one],
+               packed.dts[one], packed.ns[one], packed.refs[one], packed.dists[one],
+               packed.noises[one], part)
+        out[idx, s] = part[:, 0]

@@ -18,8 +18,8 @@ from numba.core import event
 
 
 def _steps():
-    """(label, function) pairs: the fast batch kernel (with its fall-back ``_run``), the
-    reference batch kernel, and one logged run."""
+    """(label, function) pairs: the fast batch kernel, the reference batch kernel (which also
+    makes the runs the fast kernel leaves to ``_run``), and one logged run."""
     import numpy as np
 
     from . import THESIS_SCENARIOS, Scenario, evaluate_batch, simulate
@@ -29,7 +29,7 @@ def _steps():
     genes = np.array([DEFAULT_GAINS["afsmc"]])
 
     return (
-        ("fast batch kernel (kernels.blocks._fast_batch, with the fall-back _run)",
+        ("fast batch kernel (kernels.blocks._fast_batch)",
          lambda: evaluate_batch("afsmc", genes, scenarios, kernel="fast")),
         ("reference batch kernel (kernels.reference._batch)",
          lambda: evaluate_batch("afsmc", genes, scenarios, kernel="plain")),

@@ -3,8 +3,11 @@ loop over a scenario, and the (scenario, block) work items of a batch.
 
 Each step of :func:`_run_block` calls the SIMD loops of :mod:`twmr_core.kernels.fast` (the
 kinematic law, ``_control``, ``_rk4``) on two alternating lane buffers. Lanes the polynomials
-cannot cover, and gene vectors whose reciprocals overflow (``_representable``), are made with
-the reference kernel ``reference._run``.
+cannot cover, and gene vectors whose reciprocals overflow (``_representable``), are flagged for
+the caller (``batch.run_fast``), which makes them with the reference kernel: ``_fast_batch``
+does not call ``reference._run``, so that its library does not link, re-optimise and
+re-generate the machine code of the reference kernel (compile time; ``_run`` is compiled once,
+for the reference batch kernel).
 
 ``_consts``, ``_membership``, ``_fill_gains`` and ``_run_block`` are Numba-IR-inlined into
 ``_fast_batch`` (one call site each, no fastmath anywhere here, so the same IEEE operations):
@@ -50,7 +53,6 @@ from ..params import (
     SMC,
 )
 from ..references import R_COS, R_SIN, R_TH, R_V, R_W, R_X, R_Y
-from ..results import N_LOG
 from .fast import (
     _HUGE,
     BLOCK,
@@ -126,7 +128,6 @@ from .fast import (
     _rk4,
     _rk4_lane,
 )
-from .reference import _run
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -205,14 +206,17 @@ def _finish(m, i, n_done, dt, diverged, penalty, met):
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _run_block(ctrl, gb, nvalid, fz, cp, q0, n, ref, dist, penalty, out, redo):
     """Simulate the BLOCK lanes of ``gb`` on one scenario. Lane i < nvalid writes its metrics to
-    ``out[i]``, or sets ``redo[i]`` if it left the polynomials' range (the caller re-runs it
-    with the reference kernel)."""
+    ``out[i]``, or sets ``redo[i]`` (``redo`` has nvalid entries) if it left the polynomials'
+    range (the caller re-runs it with the reference kernel)."""
     B = BLOCK
     dt = cp[CP_DT]
     ma = np.zeros(NW * B)
     mb = np.zeros(NW * B)
-    alive = np.ones(B, dtype=np.bool_)
+    # 1.0 while lane i runs: a float array, as every other one here (a bool array would compile
+    # np.zeros' overloads for bool as well)
+    alive = np.zeros(B)
     for i in range(B):
+        alive[i] = 1.0
         ma[W_X * B + i] = q0[0]
         ma[W_Y * B + i] = q0[1]
         ma[W_TH * B + i] = q0[2]
@@ -222,6 +226,7 @@ def _run_block(ctrl, gb, nvalid, fz, cp, q0, n, ref, dist, penalty, out, redo):
         for j in range(7):
             ma[(W_B1 + j) * B + i] = cp[CP_BETA0 + j]
             ma[(W_B2 + j) * B + i] = cp[CP_BETA0 + 7 + j]
+    for i in range(nvalid):
         redo[i] = False
     has_dist = dist.shape[0] > 0
     n_alive = nvalid
@@ -267,8 +272,8 @@ def _run_block(ctrl, gb, nvalid, fz, cp, q0, n, ref, dist, penalty, out, redo):
             for i in range(B):
                 bad = mb[W_FIXK * B + i] + mb[W_FIXP * B + i] > 0.0
                 dead = mb[W_DEAD * B + i] > 0.0
-                if alive[i] and (bad or dead):
-                    alive[i] = False
+                if alive[i] > 0.0 and (bad or dead):
+                    alive[i] = 0.0
                     if i < nvalid:
                         n_alive -= 1
                         if bad:
@@ -282,8 +287,8 @@ def _run_block(ctrl, gb, nvalid, fz, cp, q0, n, ref, dist, penalty, out, redo):
         if n_alive == 0:
             break
     for i in range(nvalid):
-        if alive[i]:  # diverged = not alive[i], False: a run-time bool, as above
-            _finish(ma, i, n + 1, dt, not alive[i], penalty, out[i])
+        if alive[i] > 0.0:  # diverged = alive[i] == 0.0, False: a run-time bool, as above
+            _finish(ma, i, n + 1, dt, alive[i] == 0.0, penalty, out[i])
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -313,23 +318,22 @@ def _representable(ctrl, g, aw_tt):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _fast_batch(ctrl, gains, copt, mf, nom, plants, q0s, dts, ns, refs, dists, out, w0, w1):
+def _fast_batch(ctrl, gains, copt, mf, nom, plants, q0s, dts, ns, refs, dists, out, redo, w0, w1):
     """Work items w0 .. w1 - 1 of the (scenario, block) grid; ``out`` (n_ind, n_scen, N_METRICS).
 
     Work item w is scenario ``w // n_blocks``, block ``w % n_blocks``. Callers may split the
-    range across threads (the kernel releases the GIL); items write disjoint parts of ``out``.
-    Returns the number of runs that were made with the reference kernel instead (a lane that
-    left the polynomials' range, or genes that ``_representable`` refuses).
+    range across threads (the kernel releases the GIL); items write disjoint parts of ``out``
+    and ``redo``. ``redo`` (bool, n_ind x n_scen) becomes True for the runs the fast kernel
+    does not make (a lane that left the polynomials' range, or genes that ``_representable``
+    refuses); their ``out`` rows are left as they were, for the reference kernel. Returns the
+    number of those runs.
     """
     n_ind = gains.shape[0]
     n_blocks = (n_ind + BLOCK - 1) // BLOCK
     fz = _membership(mf)
     gb = np.empty(NG * BLOCK)
     res = np.empty((BLOCK, N_METRICS))
-    redo = np.zeros(BLOCK, dtype=np.bool_)
     penalty = copt[C_PENALTY]
-    nolog = np.empty((0, N_LOG))
-    nonoise = np.empty((0, 5))
     n_redo = 0
     for w in range(w0, w1):
         s = w // n_blocks
@@ -337,12 +341,13 @@ def _fast_batch(ctrl, gains, copt, mf, nom, plants, q0s, dts, ns, refs, dists, o
         cnt = min(BLOCK, n_ind - lo)
         _fill_gains(gains, lo, cnt, copt[C_AW_TT], gb)
         cp = _consts(copt, nom, plants[s], dts[s])
-        _run_block(ctrl, gb, cnt, fz, cp, q0s[s], ns[s], refs[s], dists[s], penalty, res, redo)
+        _run_block(ctrl, gb, cnt, fz, cp, q0s[s], ns[s], refs[s], dists[s], penalty, res,
+                   redo[lo:lo + cnt, s])
         for i in range(cnt):
-            if redo[i] or not _representable(ctrl, gains[lo + i], copt[C_AW_TT]):
+            bad = redo[lo + i, s] or not _representable(ctrl, gains[lo + i], copt[C_AW_TT])
+            redo[lo + i, s] = bad
+            if bad:
                 n_redo += 1
-                _run(ctrl, gains[lo + i], copt, mf, nom, plants[s], q0s[s], dts[s], ns[s],
-                     refs[s], dists[s], nonoise, nolog, np.empty(ns[s] + 1), out[lo + i, s])
             else:
                 for m in range(N_METRICS):
                     out[lo + i, s, m] = res[i, m]

@@ -127,10 +127,11 @@ def _run(ctrl, g, copt, mf, nom, pl, q0, dt, n, ref, dist, noise, log, scratch, 
     u = np.zeros(4)
     k1, k2, k3, k4, tmp = (np.empty(N_STATE), np.empty(N_STATE), np.empty(N_STATE),
                            np.empty(N_STATE), np.empty(N_STATE))
-    beta = np.zeros((2, 7))
-    for j in range(7):
-        beta[0, j] = copt[C_BETA0 + j]
-        beta[1, j] = copt[C_BETA0 + 7 + j]
+    # beta-hat of sigma*_1's rules 1..7, then sigma*_2's: flat, as every other work vector (a
+    # 2-D np.zeros would be one more allocation overload to compile)
+    beta = np.zeros(14)
+    for j in range(14):
+        beta[j] = copt[C_BETA0 + j]
     smc_k1, smc_k2 = copt[C_SMC_K1], copt[C_SMC_K2]
     cv_max, cw_max = copt[C_CMD_VMAX], copt[C_CMD_WMAX]
     dv_max, dw_max = copt[C_CMD_AMAX] * dt, copt[C_CMD_ALMAX] * dt
@@ -192,15 +193,15 @@ def _run(ctrl, g, copt, mf, nom, pl, q0, dt, n, ref, dist, noise, log, scratch, 
                 f1 = 0.0
                 f2 = 0.0
                 for j in range(7):
-                    f1 += beta[0, j] * phi1[j]
-                    f2 += beta[1, j] * phi2[j]
+                    f1 += beta[j] * phi1[j]
+                    f2 += beta[7 + j] * phi2[j]
                 if do_log:
                     for j in range(7):
-                        log[k, LOG_BETA0 + j] = beta[0, j]
-                        log[k, LOG_BETA0 + 7 + j] = beta[1, j]
+                        log[k, LOG_BETA0 + j] = beta[j]
+                        log[k, LOG_BETA0 + 7 + j] = beta[7 + j]
                 for j in range(7):  # (4.36), forward Euler after use
-                    beta[0, j] += dt * gam1 * ss1 * phi1[j]
-                    beta[1, j] += dt * gam2 * ss2 * phi2[j]
+                    beta[j] += dt * gam1 * ss1 * phi1[j]
+                    beta[7 + j] += dt * gam2 * ss2 * phi2[j]
                 v_c = afsmc_law(v_eq, f1, k1g, ss1)
                 w_c = afsmc_law(w_eq, f2, k2g, ss2)
             else:  # SMC, exponential reaching law (Appendix A4), K = 0 by default
