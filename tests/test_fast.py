@@ -24,7 +24,7 @@ from twmr_core.batch import run_fast
 from twmr_core.disturbances import sinusoid, step
 from twmr_core.kernels import blocks, fast, libm
 from twmr_core.metrics import METRIC_NAMES
-from twmr_core.params import DEFAULT_GAINS, TABLE_4_1, ControllerOptions, RobotParams
+from twmr_core.params import DEFAULT_GAINS, G_LAM1, TABLE_4_1, ControllerOptions, RobotParams
 
 RTOL = 1e-9
 ATOL = 1e-12  # [m, rad, ...]: a physically negligible floor for metrics that converge to 0
@@ -182,6 +182,28 @@ def test_out_of_range_lanes_fall_back_to_the_reference_kernel():
                             RobotParams().to_array(), packed, out)
     assert n_redo == 5
     np.testing.assert_array_equal(out, evaluate_batch("smc", gains, scen, kernel="plain"))
+
+
+def test_flagged_runs_are_made_by_the_reference_kernel_scenario_by_scenario():
+    """run_fast gets back from the fast kernel the runs it did not make and makes them with the
+    reference kernel: here every lane of scenario 0 (|theta| > TH_LIM from the start) and, in
+    both scenarios, individual 2, whose lambda1 = 1e-320 has no finite reciprocal. Those rows
+    are the reference kernel's bit for bit; every other row is the fast kernel's own."""
+    scen = [Scenario("line", (0.0, 0.0, 2.0 * libm.TH_LIM), T=0.5),
+            Scenario("eight", (1.0, 2.0, 0.0), T=0.5)]
+    gains = random_gains("smc", 5, 8)
+    gains[2, G_LAM1] = 1e-320
+    opts = ControllerOptions()
+    out = np.full((5, 2, len(METRIC_NAMES)), -1.0)
+    n_redo = run_fast(0, gains, opts.to_array(), opts.membership, RobotParams().to_array(),
+                      pack_scenarios(scen), out)
+    assert n_redo == 5 + 1
+    plain = evaluate_batch("smc", gains, scen, kernel="plain")
+    np.testing.assert_array_equal(out[:, 0], plain[:, 0])
+    np.testing.assert_array_equal(out[2, 1], plain[2, 1])
+    others = [0, 1, 3, 4]
+    alone = evaluate_batch("smc", gains[others], scen[1:], kernel="fast")
+    np.testing.assert_array_equal(out[others, 1], alone[:, 0])
 
 
 def test_fast_spins_take_the_exact_stage_headings():
