@@ -248,9 +248,9 @@ def _run_block(ctrl, gb, nvalid, fz, cp, q0, n, ref, dist, penalty, out, redo):
             nbig = _law_kanayama(ma, mb, gb, fz, cp, rs)
         _control(ma, mb, gb, cp, k, t)
         nrot, ndead = _rk4(ma, mb, cp, ds)
-        nfix = 0
+        nfix = np.int64(0)
         if nrot > 0 and not final:
-            ndead = 0
+            ndead = np.int64(0)
             for i in range(B):
                 if mb[W_FIXP * B + i] > 0.0:
                     _rk4_lane(ma, mb, cp, ds, i)
@@ -265,8 +265,8 @@ def _run_block(ctrl, gb, nvalid, fz, cp, q0, n, ref, dist, penalty, out, redo):
                 mb[W_EFF * B + i] = ma[W_EFF * B + i]
                 mb[W_FIXP * B + i] = 0.0
                 mb[W_DEAD * B + i] = 0.0
-            ndead = 0
-            nfix = 0
+            ndead = np.int64(0)
+            nfix = np.int64(0)
         nfix += nbig
         if nfix > 0 or ndead > 0:
             for i in range(B):
@@ -334,7 +334,7 @@ def _fast_batch(ctrl, gains, copt, mf, nom, plants, q0s, dts, ns, refs, dists, o
     gb = np.empty(NG * BLOCK)
     res = np.empty((BLOCK, N_METRICS))
     penalty = copt[C_PENALTY]
-    n_redo = 0
+    n_redo = np.int64(0)
     for w in range(w0, w1):
         s = w // n_blocks
         lo = (w % n_blocks) * BLOCK

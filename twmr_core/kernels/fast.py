@@ -209,6 +209,10 @@ def _fuzzy(x, dtg, b0, b1, b2, b3, b4, b5, b6, m0, m1, m2, m3, m4, m5, m6):
 # --------------------------------------------------------------------------------------------
 # The SIMD loops of one step: the kinematic law (one per controller), then the common part.
 # Each lane's loads and stores are in the loop body itself, at compile-time row offsets.
+# Integer counters start at np.int64(0), not at the literal 0: a literal counter changes type
+# (Literal[int](0) -> int64) at its first increment in the loop, and Numba's type inference then
+# re-resolves every call of the function in one more pass (compile time only: the machine code
+# is the same). This holds for every kernel here, kernels.blocks and kernels.reference too.
 # --------------------------------------------------------------------------------------------
 
 
@@ -221,7 +225,7 @@ def _law_afsmc(mi, mo, gb, fz, cp, rs):
     B = BLOCK
     x_r, y_r, th_r, v_r, w_r, cr, sr = rs
     den_eps, dtg1, dtg2 = cp[CP_DEN_EPS], cp[CP_DTG1], cp[CP_DTG2]
-    nfix = 0  # lanes whose |theta| is beyond the sine/cosine reduction
+    nfix = np.int64(0)  # lanes whose |theta| is beyond the sine/cosine reduction
     for i in range(B):
         th = mi[W_TH * B + i]
         big = abs(th) > TH_LIM
@@ -289,7 +293,7 @@ def _law_smc(mi, mo, gb, fz, cp, rs):
     B = BLOCK
     x_r, y_r, th_r, v_r, w_r, cr, sr = rs
     den_eps, alpha, smc_k1, smc_k2 = cp[CP_DEN_EPS], cp[CP_ALPHA], cp[CP_SMC_K1], cp[CP_SMC_K2]
-    nfix = 0  # lanes whose |theta| is beyond the sine/cosine reduction
+    nfix = np.int64(0)  # lanes whose |theta| is beyond the sine/cosine reduction
     for i in range(B):
         th = mi[W_TH * B + i]
         big = abs(th) > TH_LIM
@@ -320,7 +324,7 @@ def _law_kanayama(mi, mo, gb, fz, cp, rs):
     """Steps 1-2 for every lane, Kanayama et al. (1990)."""
     B = BLOCK
     x_r, y_r, th_r, v_r, w_r, cr, sr = rs
-    nfix = 0  # lanes whose |theta| is beyond the sine/cosine reduction
+    nfix = np.int64(0)  # lanes whose |theta| is beyond the sine/cosine reduction
     for i in range(B):
         th = mi[W_TH * B + i]
         big = abs(th) > TH_LIM
@@ -501,8 +505,8 @@ def _rk4(mi, mo, cp, ds):
     dt, h2, dt6 = cp[CP_DT], cp[CP_H2], cp[CP_DT6]
     d_p, md_p, inv_m, inv_i = cp[CP_D_P], cp[CP_MD_P], cp[CP_INV_MP], cp[CP_INV_IP]
     mx = cp[CP_MAX_STATE]
-    nbig = 0  # integer counts: a float sum would not vectorise without reassociation
-    ndead = 0
+    nbig = np.int64(0)  # integer counts: a float sum would not vectorise without reassociation
+    ndead = np.int64(0)
     for i in range(B):
         xn, yn, thn, vn, wn, big = _rk4_math(
             True, mi[W_X * B + i], mi[W_Y * B + i], mi[W_TH * B + i], mi[W_V * B + i],

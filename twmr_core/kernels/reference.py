@@ -138,6 +138,8 @@ def _run(ctrl, g, copt, mf, nom, pl, q0, dt, n, ref, dist, noise, log, scratch, 
     cmd_lim = not (math.isinf(cv_max) and math.isinf(cw_max) and math.isinf(dv_max)
                    and math.isinf(dw_max))
     vc_lim = 0.0
+    vr_cmd = 0.0  # the motor voltages, set where motor_on; typed here, before the loop, so that
+    vl_cmd = 0.0  # type inference needs no extra pass (as the np.int64(0) counters, kernels.fast)
     wc_lim = 0.0
     phi1 = np.zeros(7)
     phi2 = np.zeros(7)
@@ -160,12 +162,12 @@ def _run(ctrl, g, copt, mf, nom, pl, q0, dt, n, ref, dist, noise, log, scratch, 
     ise = 0.0
     effort = 0.0
     max_tau = 0.0
-    n_sat = 0
+    n_sat = np.int64(0)
     chat = 0.0
     guards = 0.0
     diverged = False
     e_pos = 0.0
-    n_done = 0
+    n_done = np.int64(0)
 
     for k in range(n + 1):
         t = k * dt
@@ -350,7 +352,7 @@ def _batch(ctrl, gains, copt, mf, nom, plants, q0s, dts, ns, refs, dists, noises
     Scenario s uses plants[s], q0s[s], dts[s], ns[s], refs[s], dists[s], noises[s]. Memory is
     O(n_ind x n_scen) plus one scratch vector: no time series are kept.
     """
-    nmax = 0
+    nmax = np.int64(0)
     for s in range(ns.shape[0]):
         nmax = max(nmax, ns[s])
     scratch = np.empty(nmax + 1)
