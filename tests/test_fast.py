@@ -282,7 +282,8 @@ def test_the_step_loops_are_vectorised():
              (fast._law_afsmc, (m, m.copy(), gb, fz, cp, rs)),
              (fast._law_smc, (m, m.copy(), gb, fz, cp, rs))]
     for disp, args in calls:
-        opts = {k: v for k, v in disp.targetoptions.items() if k not in ("cache", "nopython")}
+        opts = {k: v for k, v in disp.targetoptions.items()  # with a wrapper, to call it here
+                if k not in ("cache", "nopython", "no_cpython_wrapper", "no_cfunc_wrapper")}
         fresh = njit(**opts)(disp.py_func)
         fresh(*args)
         asm = "".join(fresh.inspect_asm().values())

@@ -91,6 +91,7 @@ from .fast import (
     G_BC2,
     G_INVL1,
     G_L1SQ,
+    IN_KERNEL,
     N_CP,
     NFZ,
     NG,
@@ -186,7 +187,7 @@ def _membership(mf):
     return fz
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", **IN_KERNEL)
 def _finish(m, i, n_done, dt, diverged, penalty, met):
     """Metrics of lane ``i`` of buffer ``m`` after ``n_done`` samples, as ``_run`` ends.
 

@@ -97,11 +97,15 @@ _FM = FASTMATH  # FMA contraction only: no reassociation, IEEE NaN and inf kept
 # differently in a process that compiled the kernel than in one that loaded it from the cache
 _FM_CONTROL = False
 INV_TWO_PI = 1.0 / TWO_PI
+# njit options of the functions that only other kernels call: no CPython and no C wrapper, which
+# would be lowered, optimised and code-generated for nothing (compile time; the functions
+# themselves are the same). Such a function cannot be called from Python.
+IN_KERNEL = {"no_cpython_wrapper": True, "no_cfunc_wrapper": True}
 # model.plant_rates (IR-inlined into the reference kernel) compiled as a function of its own with
 # the loops' flags, for LLVM to inline into the loops (see the note above _errors); the only
 # compiled variant of it, so its cache entries cannot be another variant's (NUMBA_DISABLE_JIT
 # leaves the plain function, without py_func)
-plant_rates = njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)(
+plant_rates = njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, **IN_KERNEL)(
     getattr(_plant_rates_ir, "py_func", _plant_rates_ir))
 
 BLOCK = 32  # individuals per SIMD block (a multiple of the vector width)
@@ -133,7 +137,7 @@ N_CP = CP_BETA0 + 14
 NFZ = 4
 _HUGE = 1e300
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, **IN_KERNEL)
 def _tri(x, a, c, inv_ba, inv_cb):
     """Triangular membership (4.50) with feet a, c: max(0, min((x - a)/(b - a), (c - x)/(c - b),
     1)). An infinite foot is stored as a huge finite one with a huge slope, so that its side is
@@ -171,7 +175,7 @@ def _errors(x_r, y_r, th_r, cr, sr, x, y, th):
     return e_x, e_y, e_th, c, s, x_e, y_e, cr * c + sr * s, sr * c - cr * s
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, **IN_KERNEL)
 def _sliding(lam1, lam2, lam3, l1sq, inv_l1, x_e, y_e, e_th, cos_e, sin_e, v_r, w_r, den_eps):
     """Sliding variables and equivalent control (4.10)-(4.28): ``controllers.sliding_terms`` with
     the quotients formed by the reciprocals 1/lambda1 (precomputed) and 1/den.
@@ -186,7 +190,7 @@ def _sliding(lam1, lam2, lam3, l1sq, inv_l1, x_e, y_e, e_th, cos_e, sin_e, v_r, 
     return ss1, ss2, v_eq, w_eq, guard
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, **IN_KERNEL)
 def _fuzzy(x, dtg, b0, b1, b2, b3, b4, b5, b6, m0, m1, m2, m3, m4, m5, m6):
     """f_hat = sum_j beta_j phi_j from the current beta and memberships mu_j of x, then the
     adaptation beta_j += dtg x phi_j of (4.36). Returns f_hat and the seven new beta_j."""
@@ -216,7 +220,7 @@ def _fuzzy(x, dtg, b0, b1, b2, b3, b4, b5, b6, m0, m1, m2, m3, m4, m5, m6):
 # --------------------------------------------------------------------------------------------
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, **IN_KERNEL)
 def _law_afsmc(mi, mo, gb, fz, cp, rs):
     """SPEC §7 steps 1-2 for every lane, AFSMC: velocity command into rows W_VC, W_WC.
 
@@ -287,7 +291,7 @@ def _law_afsmc(mi, mo, gb, fz, cp, rs):
     return nfix
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, **IN_KERNEL)
 def _law_smc(mi, mo, gb, fz, cp, rs):
     """Steps 1-2 for every lane, SMC with the exponential reaching law (Appendix A4)."""
     B = BLOCK
@@ -319,7 +323,7 @@ def _law_smc(mi, mo, gb, fz, cp, rs):
     return nfix
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, **IN_KERNEL)
 def _law_kanayama(mi, mo, gb, fz, cp, rs):
     """Steps 1-2 for every lane, Kanayama et al. (1990)."""
     B = BLOCK
@@ -347,7 +351,7 @@ def _law_kanayama(mi, mo, gb, fz, cp, rs):
     return nfix
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM_CONTROL)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM_CONTROL, **IN_KERNEL)
 def _control(mi, mo, gb, cp, k, t):
     """SPEC §7 steps 3-5 for every lane: NPID, computed torque, limits, metrics.
 
@@ -439,7 +443,7 @@ def _control(mi, mo, gb, cp, k, t):
         mo[W_TB * B + i] = l_p * (tr - tl) * inv_rp
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, **IN_KERNEL)
 def _stage_heading(rotate, c, s, th, d):
     """(cos, sin) of the RK4 stage heading theta + d, with (c, s) = (cos, sin) theta: with
     ``rotate`` (a literal), (c, s) rotated by the small angle d through the kernel polynomials
@@ -495,7 +499,7 @@ def _rk4_math(rotate, x, y, th, v, w, c, s, ta, tb, du0, dw0, du1, dw1, du2, dw2
             w + dt6 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w), out)
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, **IN_KERNEL)
 def _rk4(mi, mo, cp, ds):
     """SPEC §7 step 6 for every lane: RK4 over [t_k, t_k + dt], torques held, by rotation; the
     new state goes to ``mo``. Returns (#lanes with a stage rotation beyond D_LIM, #lanes that
@@ -525,7 +529,7 @@ def _rk4(mi, mo, cp, ds):
     return nbig, ndead
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, **IN_KERNEL)
 def _rk4_lane(mi, mo, cp, ds, i):
     """Redo lane ``i``'s RK4 step with ``_sincos`` of each stage heading (a stage rotation was
     beyond D_LIM); W_FIXP becomes 1 only if a stage heading is beyond TH_LIM."""
