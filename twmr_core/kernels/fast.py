@@ -101,6 +101,10 @@ INV_TWO_PI = 1.0 / TWO_PI
 # would be lowered, optimised and code-generated for nothing (compile time; the functions
 # themselves are the same). Such a function cannot be called from Python.
 IN_KERNEL = {"no_cpython_wrapper": True, "no_cfunc_wrapper": True}
+# libm._exp with _control's flags (no contraction), for LLVM to inline there as libm._exp is
+# inlined into the other loops
+_exp_control = njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM_CONTROL,
+                    forceinline=True, **IN_KERNEL)(getattr(_exp, "py_func", _exp))
 # model.plant_rates (IR-inlined into the reference kernel) compiled as a function of its own with
 # the loops' flags, for LLVM to inline into the loops (see the note above _errors); the only
 # compiled variant of it, so its cache entries cannot be another variant's (NUMBA_DISABLE_JIT
@@ -154,8 +158,8 @@ def _tri(x, a, c, inv_ba, inv_cb):
 # array argument of an inlined function defeats LLVM's loop vectoriser. Most are compiled once
 # with the loops' flags and LLVM inlines them (Numba's IR inlining, inline="always", re-types
 # and re-lowers the callee at every call site: compile time). _errors stays IR-inlined: LLVM
-# inlining it moved FMA contractions in the AFSMC and SMC laws (other bits); so do _rk4_math
-# (two literal variants, too large for LLVM's inliner) and libm._exp.
+# inlining it moved FMA contractions in the AFSMC and SMC laws (other bits); so does _rk4_math
+# (two literal variants, too large for LLVM's inliner). libm._exp is LLVM-inlined by force.
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
@@ -379,9 +383,9 @@ def _control(mi, mo, gb, cp, k, t):
         iv_old = mi[W_IV * B + i]
         iw_old = mi[W_IW * B + i]
         iv, dv = npid_update(ev, evp, iv_old, mi[W_DV * B + i],
-                             _exp(npid_exponent(ev, inv_2d2, True)), dt, nf, inv_fd, True)
+                             _exp_control(npid_exponent(ev, inv_2d2, True)), dt, nf, inv_fd, True)
         iw, dw = npid_update(ew, ewp, iw_old, mi[W_DW * B + i],
-                             _exp(npid_exponent(ew, inv_2d2, True)), dt, nf, inv_fd, True)
+                             _exp_control(npid_exponent(ew, inv_2d2, True)), dt, nf, inv_fd, True)
         ki1 = gb[G_KI1 * B + i]
         ki2 = gb[G_KI2 * B + i]
         u_v = pid_output(gb[G_KP1 * B + i], ki1, gb[G_KD1 * B + i], ev, iv, dv)
