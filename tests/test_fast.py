@@ -346,6 +346,25 @@ def test_cold_and_cached_compiles_agree(tmp_path):
     np.testing.assert_array_equal(outs[0], outs[1])
 
 
+def test_no_two_compiled_kernels_share_a_python_function():
+    """Numba's on-disk cache keys an entry by the Python function and the signature, not by the
+    compile flags: two compiled dispatchers of one function (libm._exp with and without FMA
+    contraction, say) would load each other's machine code from the cache. A function may have
+    other dispatchers only if they are IR-inlined (inline="always"), never compiled apart."""
+    from numba.core.registry import CPUDispatcher
+
+    from twmr_core import controllers, metrics, model
+    from twmr_core.kernels import reference
+
+    compiled = {}
+    for mod in (controllers, metrics, model, libm, fast, blocks, reference):
+        for obj in vars(mod).values():
+            if isinstance(obj, CPUDispatcher) and obj.targetoptions.get("inline") != "always":
+                compiled.setdefault(obj.py_func, set()).add(id(obj))
+    assert len(compiled) > 20
+    assert [f.__qualname__ for f, ids in compiled.items() if len(ids) > 1] == []
+
+
 def test_smc_linear_term_and_initial_consequents_are_parameters():
     """SPEC: every default is a parameter; K of the SMC law and beta-hat(0) of AFSMC."""
     b0 = np.linspace(-0.2, 0.2, 14).reshape(2, 7)

@@ -101,10 +101,6 @@ INV_TWO_PI = 1.0 / TWO_PI
 # would be lowered, optimised and code-generated for nothing (compile time; the functions
 # themselves are the same). Such a function cannot be called from Python.
 IN_KERNEL = {"no_cpython_wrapper": True, "no_cfunc_wrapper": True}
-# libm._exp with _control's flags (no contraction), for LLVM to inline there as libm._exp is
-# inlined into the other loops
-_exp_control = njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM_CONTROL,
-                    forceinline=True, **IN_KERNEL)(getattr(_exp, "py_func", _exp))
 # model.plant_rates (IR-inlined into the reference kernel) compiled as a function of its own with
 # the loops' flags, for LLVM to inline into the loops (see the note above _errors); the only
 # compiled variant of it, so its cache entries cannot be another variant's (NUMBA_DISABLE_JIT
@@ -154,12 +150,29 @@ def _tri(x, a, c, inv_ba, inv_cb):
     return mu if mu > 0.0 else 0.0
 
 
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, forceinline=True, **IN_KERNEL)
+def _exp_fm(x):
+    """libm._exp with the loops' flags, IR-inlined here once and inlined by LLVM (forceinline:
+    the alwaysinline attribute) into each call site, rather than re-typed at every site."""
+    return _exp(x)
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM_CONTROL, forceinline=True,
+      **IN_KERNEL)
+def _exp_control(x):
+    """libm._exp with _control's flags (no contraction), as ``_exp_fm``. Each variant is a
+    function of its own: Numba's cache keys an entry by the Python function and the signature,
+    not the flags, so two variants of one function would load each other's code."""
+    return _exp(x)
+
+
 # The helpers below are inlined into the SIMD loops. They take and return scalars only: an
 # array argument of an inlined function defeats LLVM's loop vectoriser. Most are compiled once
 # with the loops' flags and LLVM inlines them (Numba's IR inlining, inline="always", re-types
 # and re-lowers the callee at every call site: compile time). _errors stays IR-inlined: LLVM
 # inlining it moved FMA contractions in the AFSMC and SMC laws (other bits); so does _rk4_math
-# (two literal variants, too large for LLVM's inliner). libm._exp is LLVM-inlined by force.
+# (two literal variants, too large for LLVM's inliner). libm._exp is IR-inlined into _exp_fm
+# and _exp_control only, which LLVM inlines by force.
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
@@ -320,9 +333,9 @@ def _law_smc(mi, mo, gb, fz, cp, rs):
         mo[W_XE * B + i] = x_e
         mo[W_YE * B + i] = y_e
         mo[W_GUARD * B + i] = mi[W_GUARD * B + i] + gfire
-        mo[W_VC * B + i] = reaching_law(v_eq, gb[G_K1 * B + i], _exp(alpha * abs(ss1)), ss1,
+        mo[W_VC * B + i] = reaching_law(v_eq, gb[G_K1 * B + i], _exp_fm(alpha * abs(ss1)), ss1,
                                         smc_k1)
-        mo[W_WC * B + i] = reaching_law(w_eq, gb[G_K2 * B + i], _exp(alpha * abs(ss2)), ss2,
+        mo[W_WC * B + i] = reaching_law(w_eq, gb[G_K2 * B + i], _exp_fm(alpha * abs(ss2)), ss2,
                                         smc_k2)
     return nfix
 

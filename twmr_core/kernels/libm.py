@@ -75,10 +75,10 @@ def _sincos(x):
     return cs, sn
 
 
-# forceinline (LLVM's alwaysinline): this one is past LLVM's own inlining threshold, and a call
-# in a loop body stops the vectoriser. Compiled once and inlined by LLVM, not re-typed at every
-# call site as Numba's IR inlining (inline="always") would (compile time).
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=FASTMATH, forceinline=True)
+# inline="always": this one is past LLVM's own inlining threshold, and a call in a loop
+# body stops the vectoriser (kernels.fast IR-inlines it into one small function per flag set,
+# which LLVM then inlines by force)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=FASTMATH, inline="always")
 def _exp(x):
     """exp x, branch-free: Cody-Waite reduction, degree-13 Taylor polynomial, 2^k from a table."""
     xc = x if x > -746.0 else -746.0  # also maps NaN to a safe table index
