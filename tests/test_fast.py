@@ -24,7 +24,7 @@ from twmr_core.batch import run_fast
 from twmr_core.disturbances import sinusoid, step
 from twmr_core.kernels import blocks, fast, libm
 from twmr_core.metrics import METRIC_NAMES
-from twmr_core.params import DEFAULT_GAINS, TABLE_4_1, ControllerOptions, RobotParams
+from twmr_core.params import DEFAULT_GAINS, G_LAM1, TABLE_4_1, ControllerOptions, RobotParams
 
 RTOL = 1e-9
 ATOL = 1e-12  # [m, rad, ...]: a physically negligible floor for metrics that converge to 0
@@ -184,6 +184,28 @@ def test_out_of_range_lanes_fall_back_to_the_reference_kernel():
     np.testing.assert_array_equal(out, evaluate_batch("smc", gains, scen, kernel="plain"))
 
 
+def test_flagged_runs_are_made_by_the_reference_kernel_scenario_by_scenario():
+    """run_fast gets back from the fast kernel the runs it did not make and makes them with the
+    reference kernel: here every lane of scenario 0 (|theta| > TH_LIM from the start) and, in
+    both scenarios, individual 2, whose lambda1 = 1e-320 has no finite reciprocal. Those rows
+    are the reference kernel's bit for bit; every other row is the fast kernel's own."""
+    scen = [Scenario("line", (0.0, 0.0, 2.0 * libm.TH_LIM), T=0.5),
+            Scenario("eight", (1.0, 2.0, 0.0), T=0.5)]
+    gains = random_gains("smc", 5, 8)
+    gains[2, G_LAM1] = 1e-320
+    opts = ControllerOptions()
+    out = np.full((5, 2, len(METRIC_NAMES)), -1.0)
+    n_redo = run_fast(0, gains, opts.to_array(), opts.membership, RobotParams().to_array(),
+                      pack_scenarios(scen), out)
+    assert n_redo == 5 + 1
+    plain = evaluate_batch("smc", gains, scen, kernel="plain")
+    np.testing.assert_array_equal(out[:, 0], plain[:, 0])
+    np.testing.assert_array_equal(out[2, 1], plain[2, 1])
+    others = [0, 1, 3, 4]
+    alone = evaluate_batch("smc", gains[others], scen[1:], kernel="fast")
+    np.testing.assert_array_equal(out[others, 1], alone[:, 0])
+
+
 def test_fast_spins_take_the_exact_stage_headings():
     """Two converging runs whose |omega| passes 785 rad/s: some RK4 steps rotate by more than
     D_LIM and are redone with _sincos of the stage headings."""
@@ -260,7 +282,8 @@ def test_the_step_loops_are_vectorised():
              (fast._law_afsmc, (m, m.copy(), gb, fz, cp, rs)),
              (fast._law_smc, (m, m.copy(), gb, fz, cp, rs))]
     for disp, args in calls:
-        opts = {k: v for k, v in disp.targetoptions.items() if k not in ("cache", "nopython")}
+        opts = {k: v for k, v in disp.targetoptions.items()  # with a wrapper, to call it here
+                if k not in ("cache", "nopython", "no_cpython_wrapper", "no_cfunc_wrapper")}
         fresh = njit(**opts)(disp.py_func)
         fresh(*args)
         asm = "".join(fresh.inspect_asm().values())
@@ -321,6 +344,25 @@ def test_cold_and_cached_compiles_agree(tmp_path):
         outs.append(np.load(f))
     assert any((tmp_path / "cache").rglob("*.nbi")), "the first process wrote no cache"
     np.testing.assert_array_equal(outs[0], outs[1])
+
+
+def test_no_two_compiled_kernels_share_a_python_function():
+    """Numba's on-disk cache keys an entry by the Python function and the signature, not by the
+    compile flags: two compiled dispatchers of one function (libm._exp with and without FMA
+    contraction, say) would load each other's machine code from the cache. A function may have
+    other dispatchers only if they are IR-inlined (inline="always"), never compiled apart."""
+    from numba.core.registry import CPUDispatcher
+
+    from twmr_core import controllers, metrics, model
+    from twmr_core.kernels import reference
+
+    compiled = {}
+    for mod in (controllers, metrics, model, libm, fast, blocks, reference):
+        for obj in vars(mod).values():
+            if isinstance(obj, CPUDispatcher) and obj.targetoptions.get("inline") != "always":
+                compiled.setdefault(obj.py_func, set()).add(id(obj))
+    assert len(compiled) > 20
+    assert [f.__qualname__ for f, ids in compiled.items() if len(ids) > 1] == []
 
 
 def test_smc_linear_term_and_initial_consequents_are_parameters():

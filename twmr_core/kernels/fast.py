@@ -97,11 +97,15 @@ _FM = FASTMATH  # FMA contraction only: no reassociation, IEEE NaN and inf kept
 # differently in a process that compiled the kernel than in one that loaded it from the cache
 _FM_CONTROL = False
 INV_TWO_PI = 1.0 / TWO_PI
+# njit options of the functions that only other kernels call: no CPython and no C wrapper, which
+# would be lowered, optimised and code-generated for nothing (compile time; the functions
+# themselves are the same). Such a function cannot be called from Python.
+IN_KERNEL = {"no_cpython_wrapper": True, "no_cfunc_wrapper": True}
 # model.plant_rates (IR-inlined into the reference kernel) compiled as a function of its own with
 # the loops' flags, for LLVM to inline into the loops (see the note above _errors); the only
 # compiled variant of it, so its cache entries cannot be another variant's (NUMBA_DISABLE_JIT
 # leaves the plain function, without py_func)
-plant_rates = njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)(
+plant_rates = njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, **IN_KERNEL)(
     getattr(_plant_rates_ir, "py_func", _plant_rates_ir))
 
 BLOCK = 32  # individuals per SIMD block (a multiple of the vector width)
@@ -133,7 +137,7 @@ N_CP = CP_BETA0 + 14
 NFZ = 4
 _HUGE = 1e300
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, **IN_KERNEL)
 def _tri(x, a, c, inv_ba, inv_cb):
     """Triangular membership (4.50) with feet a, c: max(0, min((x - a)/(b - a), (c - x)/(c - b),
     1)). An infinite foot is stored as a huge finite one with a huge slope, so that its side is
@@ -146,12 +150,29 @@ def _tri(x, a, c, inv_ba, inv_cb):
     return mu if mu > 0.0 else 0.0
 
 
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, forceinline=True, **IN_KERNEL)
+def _exp_fm(x):
+    """libm._exp with the loops' flags, IR-inlined here once and inlined by LLVM (forceinline:
+    the alwaysinline attribute) into each call site, rather than re-typed at every site."""
+    return _exp(x)
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM_CONTROL, forceinline=True,
+      **IN_KERNEL)
+def _exp_control(x):
+    """libm._exp with _control's flags (no contraction), as ``_exp_fm``. Each variant is a
+    function of its own: Numba's cache keys an entry by the Python function and the signature,
+    not the flags, so two variants of one function would load each other's code."""
+    return _exp(x)
+
+
 # The helpers below are inlined into the SIMD loops. They take and return scalars only: an
 # array argument of an inlined function defeats LLVM's loop vectoriser. Most are compiled once
 # with the loops' flags and LLVM inlines them (Numba's IR inlining, inline="always", re-types
 # and re-lowers the callee at every call site: compile time). _errors stays IR-inlined: LLVM
-# inlining it moved FMA contractions in the AFSMC and SMC laws (other bits); so do _rk4_math
-# (two literal variants, too large for LLVM's inliner) and libm._exp.
+# inlining it moved FMA contractions in the AFSMC and SMC laws (other bits); so does _rk4_math
+# (two literal variants, too large for LLVM's inliner). libm._exp is IR-inlined into _exp_fm
+# and _exp_control only, which LLVM inlines by force.
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
@@ -171,7 +192,7 @@ def _errors(x_r, y_r, th_r, cr, sr, x, y, th):
     return e_x, e_y, e_th, c, s, x_e, y_e, cr * c + sr * s, sr * c - cr * s
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, **IN_KERNEL)
 def _sliding(lam1, lam2, lam3, l1sq, inv_l1, x_e, y_e, e_th, cos_e, sin_e, v_r, w_r, den_eps):
     """Sliding variables and equivalent control (4.10)-(4.28): ``controllers.sliding_terms`` with
     the quotients formed by the reciprocals 1/lambda1 (precomputed) and 1/den.
@@ -186,7 +207,7 @@ def _sliding(lam1, lam2, lam3, l1sq, inv_l1, x_e, y_e, e_th, cos_e, sin_e, v_r, 
     return ss1, ss2, v_eq, w_eq, guard
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, **IN_KERNEL)
 def _fuzzy(x, dtg, b0, b1, b2, b3, b4, b5, b6, m0, m1, m2, m3, m4, m5, m6):
     """f_hat = sum_j beta_j phi_j from the current beta and memberships mu_j of x, then the
     adaptation beta_j += dtg x phi_j of (4.36). Returns f_hat and the seven new beta_j."""
@@ -209,10 +230,14 @@ def _fuzzy(x, dtg, b0, b1, b2, b3, b4, b5, b6, m0, m1, m2, m3, m4, m5, m6):
 # --------------------------------------------------------------------------------------------
 # The SIMD loops of one step: the kinematic law (one per controller), then the common part.
 # Each lane's loads and stores are in the loop body itself, at compile-time row offsets.
+# Integer counters start at np.int64(0), not at the literal 0: a literal counter changes type
+# (Literal[int](0) -> int64) at its first increment in the loop, and Numba's type inference then
+# re-resolves every call of the function in one more pass (compile time only: the machine code
+# is the same). This holds for every kernel here, kernels.blocks and kernels.reference too.
 # --------------------------------------------------------------------------------------------
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, **IN_KERNEL)
 def _law_afsmc(mi, mo, gb, fz, cp, rs):
     """SPEC §7 steps 1-2 for every lane, AFSMC: velocity command into rows W_VC, W_WC.
 
@@ -221,7 +246,7 @@ def _law_afsmc(mi, mo, gb, fz, cp, rs):
     B = BLOCK
     x_r, y_r, th_r, v_r, w_r, cr, sr = rs
     den_eps, dtg1, dtg2 = cp[CP_DEN_EPS], cp[CP_DTG1], cp[CP_DTG2]
-    nfix = 0  # lanes whose |theta| is beyond the sine/cosine reduction
+    nfix = np.int64(0)  # lanes whose |theta| is beyond the sine/cosine reduction
     for i in range(B):
         th = mi[W_TH * B + i]
         big = abs(th) > TH_LIM
@@ -283,13 +308,13 @@ def _law_afsmc(mi, mo, gb, fz, cp, rs):
     return nfix
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, **IN_KERNEL)
 def _law_smc(mi, mo, gb, fz, cp, rs):
     """Steps 1-2 for every lane, SMC with the exponential reaching law (Appendix A4)."""
     B = BLOCK
     x_r, y_r, th_r, v_r, w_r, cr, sr = rs
     den_eps, alpha, smc_k1, smc_k2 = cp[CP_DEN_EPS], cp[CP_ALPHA], cp[CP_SMC_K1], cp[CP_SMC_K2]
-    nfix = 0  # lanes whose |theta| is beyond the sine/cosine reduction
+    nfix = np.int64(0)  # lanes whose |theta| is beyond the sine/cosine reduction
     for i in range(B):
         th = mi[W_TH * B + i]
         big = abs(th) > TH_LIM
@@ -308,19 +333,19 @@ def _law_smc(mi, mo, gb, fz, cp, rs):
         mo[W_XE * B + i] = x_e
         mo[W_YE * B + i] = y_e
         mo[W_GUARD * B + i] = mi[W_GUARD * B + i] + gfire
-        mo[W_VC * B + i] = reaching_law(v_eq, gb[G_K1 * B + i], _exp(alpha * abs(ss1)), ss1,
+        mo[W_VC * B + i] = reaching_law(v_eq, gb[G_K1 * B + i], _exp_fm(alpha * abs(ss1)), ss1,
                                         smc_k1)
-        mo[W_WC * B + i] = reaching_law(w_eq, gb[G_K2 * B + i], _exp(alpha * abs(ss2)), ss2,
+        mo[W_WC * B + i] = reaching_law(w_eq, gb[G_K2 * B + i], _exp_fm(alpha * abs(ss2)), ss2,
                                         smc_k2)
     return nfix
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, **IN_KERNEL)
 def _law_kanayama(mi, mo, gb, fz, cp, rs):
     """Steps 1-2 for every lane, Kanayama et al. (1990)."""
     B = BLOCK
     x_r, y_r, th_r, v_r, w_r, cr, sr = rs
-    nfix = 0  # lanes whose |theta| is beyond the sine/cosine reduction
+    nfix = np.int64(0)  # lanes whose |theta| is beyond the sine/cosine reduction
     for i in range(B):
         th = mi[W_TH * B + i]
         big = abs(th) > TH_LIM
@@ -343,7 +368,7 @@ def _law_kanayama(mi, mo, gb, fz, cp, rs):
     return nfix
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM_CONTROL)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM_CONTROL, **IN_KERNEL)
 def _control(mi, mo, gb, cp, k, t):
     """SPEC §7 steps 3-5 for every lane: NPID, computed torque, limits, metrics.
 
@@ -371,9 +396,9 @@ def _control(mi, mo, gb, cp, k, t):
         iv_old = mi[W_IV * B + i]
         iw_old = mi[W_IW * B + i]
         iv, dv = npid_update(ev, evp, iv_old, mi[W_DV * B + i],
-                             _exp(npid_exponent(ev, inv_2d2, True)), dt, nf, inv_fd, True)
+                             _exp_control(npid_exponent(ev, inv_2d2, True)), dt, nf, inv_fd, True)
         iw, dw = npid_update(ew, ewp, iw_old, mi[W_DW * B + i],
-                             _exp(npid_exponent(ew, inv_2d2, True)), dt, nf, inv_fd, True)
+                             _exp_control(npid_exponent(ew, inv_2d2, True)), dt, nf, inv_fd, True)
         ki1 = gb[G_KI1 * B + i]
         ki2 = gb[G_KI2 * B + i]
         u_v = pid_output(gb[G_KP1 * B + i], ki1, gb[G_KD1 * B + i], ev, iv, dv)
@@ -435,7 +460,7 @@ def _control(mi, mo, gb, cp, k, t):
         mo[W_TB * B + i] = l_p * (tr - tl) * inv_rp
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, **IN_KERNEL)
 def _stage_heading(rotate, c, s, th, d):
     """(cos, sin) of the RK4 stage heading theta + d, with (c, s) = (cos, sin) theta: with
     ``rotate`` (a literal), (c, s) rotated by the small angle d through the kernel polynomials
@@ -491,7 +516,7 @@ def _rk4_math(rotate, x, y, th, v, w, c, s, ta, tb, du0, dw0, du1, dw1, du2, dw2
             w + dt6 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w), out)
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, **IN_KERNEL)
 def _rk4(mi, mo, cp, ds):
     """SPEC §7 step 6 for every lane: RK4 over [t_k, t_k + dt], torques held, by rotation; the
     new state goes to ``mo``. Returns (#lanes with a stage rotation beyond D_LIM, #lanes that
@@ -501,8 +526,8 @@ def _rk4(mi, mo, cp, ds):
     dt, h2, dt6 = cp[CP_DT], cp[CP_H2], cp[CP_DT6]
     d_p, md_p, inv_m, inv_i = cp[CP_D_P], cp[CP_MD_P], cp[CP_INV_MP], cp[CP_INV_IP]
     mx = cp[CP_MAX_STATE]
-    nbig = 0  # integer counts: a float sum would not vectorise without reassociation
-    ndead = 0
+    nbig = np.int64(0)  # integer counts: a float sum would not vectorise without reassociation
+    ndead = np.int64(0)
     for i in range(B):
         xn, yn, thn, vn, wn, big = _rk4_math(
             True, mi[W_X * B + i], mi[W_Y * B + i], mi[W_TH * B + i], mi[W_V * B + i],
@@ -521,7 +546,7 @@ def _rk4(mi, mo, cp, ds):
     return nbig, ndead
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, **IN_KERNEL)
 def _rk4_lane(mi, mo, cp, ds, i):
     """Redo lane ``i``'s RK4 step with ``_sincos`` of each stage heading (a stage rotation was
     beyond D_LIM); W_FIXP becomes 1 only if a stage heading is beyond TH_LIM."""

@@ -76,7 +76,8 @@ def _sincos(x):
 
 
 # inline="always": this one is past LLVM's own inlining threshold, and a call in a loop
-# body stops the vectoriser
+# body stops the vectoriser (kernels.fast IR-inlines it into one small function per flag set,
+# which LLVM then inlines by force)
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=FASTMATH, inline="always")
 def _exp(x):
     """exp x, branch-free: Cody-Waite reduction, degree-13 Taylor polynomial, 2^k from a table."""

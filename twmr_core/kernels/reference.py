@@ -127,16 +127,19 @@ def _run(ctrl, g, copt, mf, nom, pl, q0, dt, n, ref, dist, noise, log, scratch, 
     u = np.zeros(4)
     k1, k2, k3, k4, tmp = (np.empty(N_STATE), np.empty(N_STATE), np.empty(N_STATE),
                            np.empty(N_STATE), np.empty(N_STATE))
-    beta = np.zeros((2, 7))
-    for j in range(7):
-        beta[0, j] = copt[C_BETA0 + j]
-        beta[1, j] = copt[C_BETA0 + 7 + j]
+    # beta-hat of sigma*_1's rules 1..7, then sigma*_2's: flat, as every other work vector (a
+    # 2-D np.zeros would be one more allocation overload to compile)
+    beta = np.zeros(14)
+    for j in range(14):
+        beta[j] = copt[C_BETA0 + j]
     smc_k1, smc_k2 = copt[C_SMC_K1], copt[C_SMC_K2]
     cv_max, cw_max = copt[C_CMD_VMAX], copt[C_CMD_WMAX]
     dv_max, dw_max = copt[C_CMD_AMAX] * dt, copt[C_CMD_ALMAX] * dt
     cmd_lim = not (math.isinf(cv_max) and math.isinf(cw_max) and math.isinf(dv_max)
                    and math.isinf(dw_max))
     vc_lim = 0.0
+    vr_cmd = 0.0  # the motor voltages, set where motor_on; typed here, before the loop, so that
+    vl_cmd = 0.0  # type inference needs no extra pass (as the np.int64(0) counters, kernels.fast)
     wc_lim = 0.0
     phi1 = np.zeros(7)
     phi2 = np.zeros(7)
@@ -159,12 +162,12 @@ def _run(ctrl, g, copt, mf, nom, pl, q0, dt, n, ref, dist, noise, log, scratch, 
     ise = 0.0
     effort = 0.0
     max_tau = 0.0
-    n_sat = 0
+    n_sat = np.int64(0)
     chat = 0.0
     guards = 0.0
     diverged = False
     e_pos = 0.0
-    n_done = 0
+    n_done = np.int64(0)
 
     for k in range(n + 1):
         t = k * dt
@@ -192,15 +195,15 @@ def _run(ctrl, g, copt, mf, nom, pl, q0, dt, n, ref, dist, noise, log, scratch, 
                 f1 = 0.0
                 f2 = 0.0
                 for j in range(7):
-                    f1 += beta[0, j] * phi1[j]
-                    f2 += beta[1, j] * phi2[j]
+                    f1 += beta[j] * phi1[j]
+                    f2 += beta[7 + j] * phi2[j]
                 if do_log:
                     for j in range(7):
-                        log[k, LOG_BETA0 + j] = beta[0, j]
-                        log[k, LOG_BETA0 + 7 + j] = beta[1, j]
+                        log[k, LOG_BETA0 + j] = beta[j]
+                        log[k, LOG_BETA0 + 7 + j] = beta[7 + j]
                 for j in range(7):  # (4.36), forward Euler after use
-                    beta[0, j] += dt * gam1 * ss1 * phi1[j]
-                    beta[1, j] += dt * gam2 * ss2 * phi2[j]
+                    beta[j] += dt * gam1 * ss1 * phi1[j]
+                    beta[7 + j] += dt * gam2 * ss2 * phi2[j]
                 v_c = afsmc_law(v_eq, f1, k1g, ss1)
                 w_c = afsmc_law(w_eq, f2, k2g, ss2)
             else:  # SMC, exponential reaching law (Appendix A4), K = 0 by default
@@ -349,7 +352,7 @@ def _batch(ctrl, gains, copt, mf, nom, plants, q0s, dts, ns, refs, dists, noises
     Scenario s uses plants[s], q0s[s], dts[s], ns[s], refs[s], dists[s], noises[s]. Memory is
     O(n_ind x n_scen) plus one scratch vector: no time series are kept.
     """
-    nmax = 0
+    nmax = np.int64(0)
     for s in range(ns.shape[0]):
         nmax = max(nmax, ns[s])
     scratch = np.empty(nmax + 1)
