@@ -6,7 +6,8 @@ benchmark) on the identical fitness: each trial suggests every gene with
 and the trials go through the same :func:`pipeline.study.algorithms.driver.run_ask_tell` loop
 as the built-in algorithms, so the budget, the evaluation count, the batches through the fast
 kernel and the tables are the same. The first trial is Optuna's independent (random) sample,
-then each batch is one CMA-ES generation (Optuna's default population, 4 + 3 ln n), asked
+then each batch is one CMA-ES generation (Optuna's default population, 4 + 3 ln n over the
+n genes that are not fixed), asked
 together and told together. The sampler is seeded with the run's seed, so a run is the same
 for any n_jobs and backend. Peers are not in the algorithm registry (``twmr tune`` does not
 offer them): they are references, not tuners this project maintains.
@@ -55,7 +56,8 @@ class OptunaCMAES:
         self._bounds = np.asarray(bounds, dtype=float)
         sampler = optuna.samplers.CmaEsSampler(seed=int(seed))
         self._study = optuna.create_study(sampler=sampler, direction="minimize")
-        self._popsize = 4 + int(np.floor(3 * np.log(len(self._bounds))))
+        free = int((self._bounds[:, 1] > self._bounds[:, 0]).sum())  # Optuna drops fixed genes
+        self._popsize = 4 + int(np.floor(3 * np.log(max(free, 1))))
         self._trials, self._u = [], None
         self.state = {"batches": []}
         for u, fit in (state or {}).get("batches", []):

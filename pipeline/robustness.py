@@ -11,7 +11,6 @@ import dataclasses
 import math
 import sys
 import time
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +43,14 @@ CHUNK_DRAWS = 8     # draws per task: about 1 s of kernel time per controller wi
 # --------------------------------------------------------------------------------------------
 # Inputs
 # --------------------------------------------------------------------------------------------
+
+
+def load_picks(results_dir: str | Path) -> pd.DataFrame | None:
+    """The final_pick table of a results folder (:mod:`pipeline.study.final_pick`), or None
+    when the tune had no ``[final_pick]``."""
+    if not (Path(results_dir) / "final_pick.parquet").exists():
+        return None
+    return read_tables(results_dir, ("final_pick",))["final_pick"]
 
 
 def load_runs(results_dir: str | Path) -> tuple[Experiment, pd.DataFrame]:
@@ -147,14 +154,15 @@ def nominal_fitness(exp: Experiment, controller: str, genes: np.ndarray,
 # --------------------------------------------------------------------------------------------
 
 
-def _chosen(exp: Experiment, controller: str, genes: np.ndarray, fit, viol) -> int:
-    """Index of the controller's chosen run among ``genes`` (one row per run): with
-    ``[final_pick]`` the pick of :mod:`pipeline.study.final_pick` on its fresh plants, else the
-    best by Deb's rules on the tuning fitness ``fit`` and violation ``viol``."""
-    if exp.final_pick.active:
-        met = evaluate_batch(controller, genes, final_pick.scenarios(exp), exp.nominal,
-                             exp.options)
-        return final_pick.best_of(exp, *final_pick.score(exp, met))
+def _chosen(exp: Experiment, sub: pd.DataFrame, fit, viol, picks) -> int:
+    """Position in ``sub`` (one controller's runs) of its chosen run: the run the tune's final
+    pick chose (``picks``, the final_pick table, when it holds a chosen candidate of these
+    runs: the rule of :func:`pipeline.study.final_pick.chosen_run`, as in ``twmr tune``'s
+    summary and the report), else the best by Deb's rules on the tuning fitness ``fit`` and
+    violation ``viol``."""
+    rid = final_pick.chosen_run(exp, picks, sub.run_id)
+    if rid is not None:
+        return int(np.flatnonzero(sub.run_id.to_numpy() == rid)[0])
     return min(range(len(fit)), key=lambda j: deb_key(fit[j], viol[j]))
 
 
@@ -225,7 +233,7 @@ class _Progress:
 def study(exp: Experiment, runs: pd.DataFrame, draws: int, seed: int, n_jobs: int = 1,
           backend: str = "threading", success_tol: float = SUCCESS_TOL,
           only_best: bool = False, chunk: int = CHUNK_DRAWS,
-          progress: bool = False) -> pd.DataFrame:
+          progress: bool = False, picks: pd.DataFrame | None = None) -> pd.DataFrame:
     """Run the Monte Carlo study (described in :mod:`pipeline.cli.robustness`) and return its table.
 
     Parameters
@@ -237,10 +245,12 @@ def study(exp: Experiment, runs: pd.DataFrame, draws: int, seed: int, n_jobs: in
     seed : int >= 0
     n_jobs : int >= 1; backend : 'threading' or 'loky' — the result does not depend on them
     success_tol : float — final e_pos threshold of success [m]
-    only_best : bool — evaluate only each controller's chosen run (``is_best``: the
-        ``[final_pick]`` pick, else the best by Deb's rules on the tuning fitness)
+    only_best : bool — evaluate only each controller's chosen run (``is_best``: the tune's
+        final pick, else the best by Deb's rules on the tuning fitness)
     chunk : int — draws per task
     progress : bool — a progress bar on a terminal; else one line per finished run on stderr
+    picks : DataFrame, optional — the tune's final_pick table (:func:`load_picks`): its
+        chosen runs are the ``is_best`` ones
 
     Returns
     -------
@@ -253,9 +263,6 @@ def study(exp: Experiment, runs: pd.DataFrame, draws: int, seed: int, n_jobs: in
                          f"{', '.join(STUDY_BACKENDS)}")
     if not (math.isfinite(success_tol) and success_tol > 0):
         raise ValueError(f"success_tol must be a finite number > 0, got {success_tol!r}")
-    if exp.final_pick.active and seed == exp.final_pick.draw_seed:
-        warnings.warn(f"robustness seed {seed} is the experiment's final_pick.draw_seed: the "
-                      "test plants may be those the gains were picked on", stacklevel=2)
     ctrl_order = [c for c in exp.controllers if c in set(runs.controller)]
     ctrl_order += [c for c in runs.controller.unique() if c not in ctrl_order]
     run_info = []
@@ -264,7 +271,7 @@ def study(exp: Experiment, runs: pd.DataFrame, draws: int, seed: int, n_jobs: in
         sub = runs[runs.controller == c]
         g = np.ascontiguousarray(sub[list(GENE_NAMES[c])].to_numpy(float))
         fit, viol = nominal_fitness(exp, c, g, with_violation=True)
-        best = _chosen(exp, c, g, fit, viol)
+        best = _chosen(exp, sub, fit, viol, picks)
         keep = [best] if only_best else list(range(len(sub)))
         genes[c] = g[keep]
         for j in keep:
@@ -390,10 +397,15 @@ def run_study(results: str | Path, *, draws: int = 200, seed: int | None = None,
             print(f"twmr robustness: note: seed {seed} is the GA's fitness.draw_seed: the "
                   f"first {exp.fitness.draws} draws are the ones the gains were tuned on",
                   file=sys.stderr)
+        if exp.final_pick.active and seed == exp.final_pick.draw_seed:
+            print(f"twmr robustness: note: seed {seed} is the experiment's "
+                  "final_pick.draw_seed: the test plants may be those the gains were "
+                  "picked on", file=sys.stderr)
         out_path = Path(out) if out else Path(results) / OUT_FILE
         t0 = time.perf_counter()
         table = study(exp, runs, draws, seed, n_jobs=n_jobs, backend=backend,
-                      success_tol=success_tol, only_best=runs_mode == "best", progress=progress)
+                      success_tol=success_tol, only_best=runs_mode == "best", progress=progress,
+                      picks=load_picks(results))
         elapsed = time.perf_counter() - t0
         conds = conditions(exp)
         meta = provenance(exp.to_dict(), robustness={

@@ -376,17 +376,15 @@ def summary(result: TuneResult) -> str:
     exp = result.experiment
     runs = result.tables["runs"]
     picks = result.tables.get("final_pick") if exp.final_pick.active else None
-    word = "best" if picks is None else "chosen"
+    word = "chosen" if picks is not None and picks.chosen.any() else "best"
     rows, lines = [], []
     for c in exp.controllers:
         r = runs[runs["controller"] == c]
         div = np.array([result.runs[rid].best_diverged for rid in r["run_id"]])
         fit = r["best_fitness"].to_numpy(float)
-        if picks is not None and picks.run_id.isin(set(r.run_id)).any():
-            i = int(np.flatnonzero(r.run_id.to_numpy()
-                                   == final_pick.chosen_run(exp, picks, r.run_id))[0])
-        else:
-            i = int(np.argmin(fit))
+        pick = final_pick.chosen_run(exp, picks, r.run_id)
+        i = int(np.argmin(fit)) if pick is None else int(
+            np.flatnonzero(r.run_id.to_numpy() == pick)[0])
         best = r.iloc[i]
         rows.append({"controller": c, "runs": len(r), "finished": int(r["finished"].sum()),
                      "median_best": _fmt_fitness(float(np.median(fit)),

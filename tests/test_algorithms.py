@@ -198,6 +198,20 @@ def test_surrogate_recovers_a_quadratic():
                                atol=1e-9)
 
 
+def test_jade_refuses_a_checkpoint_made_on_another_gene_scale(small, tmp_path):
+    exp, packed = small
+    ck = tmp_path / "jade.pkl"
+    _run(exp, packed, "jade", checkpoint=ck)  # finished, on the default 1.5 decades
+    linear = jade.JADESettings(zero_decades=0.0)
+    with pytest.raises(ValueError, match="gene scale of 1.5 decades, this JADE 0"):
+        _run(exp, packed, "jade", checkpoint=ck, resume=True, settings=linear)
+    old = load_checkpoint(ck).algo_state
+    del old["zero_decades"]  # a state from before the scale existed was linear
+    assert jade.JADE(11, 4, linear, old).state is old
+    with pytest.raises(ValueError, match="gene scale of 0 decades, this JADE 1.5"):
+        jade.JADE(11, 4, jade.JADESettings(), old)
+
+
 def test_jade_restarts_keep_the_best_and_fill_the_population_again():
     core = jade.JADE(3, 1, jade.JADESettings(popsize=6, stall=2, screen=1))
     for _ in range(8):

@@ -7,9 +7,9 @@ import pytest
 from deap import tools
 
 from pipeline.config import ConfigError, experiment_from_dict
-from pipeline.robustness import study
+from pipeline.robustness import load_picks, study
 from pipeline.study import final_pick
-from pipeline.study.objective import fitness_scenarios
+from pipeline.study.objective import fitness_scenarios, nominal_scenarios
 from pipeline.study.state import RunState, new_logbook
 from pipeline.tableset import read_tables
 from pipeline.tune import run_key, summary, tune_experiment
@@ -171,3 +171,28 @@ def test_robustness_marks_the_selection_pick_as_best(tuned):
     best = set(tab.run_id[tab.is_best])
     assert best == {final_pick.chosen_run(exp, picks, runs.run_id)}
     assert len(fitness_scenarios(exp)) == 4  # the tuning draws are untouched by the selection
+
+
+def test_the_pick_reaches_every_table_and_robustness(tmp_path, monkeypatch):
+    """The wiring, made visible: a rule that always picks the last candidate (and the last
+    run) must move the runs table's genes, the metrics and robustness's is_best with it."""
+    monkeypatch.setattr(final_pick, "best_of", lambda exp, success, objective: len(success) - 1)
+    exp = experiment_from_dict(_cfg(SEL))
+    res = tune_experiment(exp, tmp_path, progress=False, n_jobs=1)
+    t = read_tables(res.out_dir, ("runs", "final_pick", "metrics"))
+    names = list(GENE_NAMES["kanayama"])
+    for rid, sub in t["final_pick"].groupby("run_id"):
+        assert sub.chosen.tolist() == [False, False, False, True]
+        run = t["runs"][t["runs"].run_id == rid].iloc[0]
+        np.testing.assert_array_equal(run[names].to_numpy(float),
+                                      sub[names].to_numpy(float)[-1])
+        assert not np.array_equal(run[names].to_numpy(float), sub[names].to_numpy(float)[0])
+        assert run.best_fitness == sub.fitness.iloc[-1]
+        met = t["metrics"][t["metrics"].run_id == rid]
+        again = evaluate_batch("kanayama", run[names].to_numpy(float)[None, :],
+                               nominal_scenarios(exp), exp.nominal, exp.options,
+                               kernel="plain")
+        np.testing.assert_allclose(met.rms_e_pos, again[0, :, M_RMS_EPOS], rtol=1e-9)
+    tab = study(exp, t["runs"], draws=1, seed=7, picks=load_picks(res.out_dir))
+    assert set(tab.run_id[tab.is_best]) == {"kanayama-s2"}  # the last run, as the rule says
+    assert "kanayama (seed 2)" in summary(res)

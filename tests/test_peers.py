@@ -24,11 +24,9 @@ def test_an_unknown_peer_names_the_allowed_ones():
         peers.runner("nope")
 
 
-optuna = pytest.importorskip("optuna")
-
-
 @pytest.fixture(scope="module")
 def small():
+    pytest.importorskip("optuna")
     exp = experiment_from_dict(SMALL, "small.toml")
     return exp, pack_scenarios(fitness_scenarios(exp), exp.nominal)
 
@@ -64,6 +62,16 @@ def test_optuna_is_identical_for_any_n_jobs_and_resumes_bit_for_bit(small, tmp_p
     resumed = _run(exp, packed, checkpoint=ck, resume=True)
     np.testing.assert_array_equal(resumed.evaluations()[1], a.evaluations()[1])
     np.testing.assert_array_equal(resumed.evaluations()[2], a.evaluations()[2])
+
+
+def test_optuna_generations_count_only_the_free_genes(small):
+    exp, packed = small
+    fixed = exp.with_overrides(bounds={"afsmc": {"kp1": [50.0, 50.0], "kp2": [50.0, 50.0]}})
+    res = _run(fixed, packed)
+    # 9 free genes: 4 + floor(3 ln 9) = 10 per generation; the fixed genes stay at 50
+    assert [len(f) for f in res.eval_fitness][:3] == [1, 10, 10]
+    genes = res.evaluations()[1]
+    assert (genes[:, [5, 8]] == 50.0).all()
 
 
 def test_compare_tuners_adds_the_installed_peer_by_default(small, tmp_path):

@@ -19,6 +19,9 @@ four thesis scenarios, T = 5 s), with a progress bar, and writes under OUT/<expe
                         held-out scenarios, and success (final e_pos < 0.05 m, not diverged)
   pareto.parquet        with ga.algorithm = "nsga2": each run's final population: rank,
                         objectives obj_<metric>, violation, crowding, genes
+  final_pick.parquet    with [final_pick]: each run's best candidates re-scored on fresh
+                        perturbed plants (pick_success, pick_objective) and the one chosen;
+                        the other tables then hold the chosen gains
   checkpoints/          one pickle per run, rewritten after every generation
 
 Each table is a Parquet dataset folder, one part per run (pandas.read_parquet reads it whole);
@@ -29,7 +32,8 @@ its hash, the operator settings, the project version, the git commit and the pac
 One process at a time may write OUT/<experiment>/: another one is refused, naming it (--wait:
 wait for it). A damaged table set is refused; --resume rebuilds it from the checkpoints. At the
 end a summary prints the best fitness per controller (median and best over the seeds), the
-fitness of the thesis's own gains on the same scenarios, and the best gains.
+fitness of the thesis's own gains on the same scenarios, and the best gains (with
+[final_pick]: each controller's chosen run and its gains).
 
 Identical config and seed give identical results for any --n-jobs and backend. After an
 interruption (Ctrl-C, a killed job), --resume continues from the checkpoints and ends with exactly

@@ -136,11 +136,14 @@ def best_of(exp: Experiment, success, objective) -> int:
                                                           exp.final_pick.min_success))
 
 
-def chosen_run(exp: Experiment, table: pd.DataFrame, run_ids) -> str:
+def chosen_run(exp: Experiment, table: pd.DataFrame | None, run_ids) -> str | None:
     """The run among ``run_ids`` that :func:`pick_key` chooses, from the ``chosen`` rows of a
-    final_pick table (:func:`select`'s rows of those runs)."""
+    final_pick table (:func:`select`'s rows of those runs); None without a table or when none
+    of those runs has a pick yet (none finished)."""
+    if table is None:
+        return None
     rows = table[table.chosen & table.run_id.isin(set(run_ids))].reset_index(drop=True)
     if rows.empty:
-        raise ValueError("the final_pick table has no chosen candidate of these runs")
+        return None
     return str(rows.run_id[best_of(exp, rows.pick_success.to_numpy(float),
                                    rows.pick_objective.to_numpy(float))])

@@ -54,16 +54,18 @@ def chosen_runs(runs: pd.DataFrame, evaluations: pd.DataFrame, exp=None,
                 picks: pd.DataFrame | None = None) -> pd.DataFrame:
     """Each controller's chosen run: with a final_pick table ``picks`` (and its experiment
     ``exp``) the run :func:`pipeline.study.final_pick.chosen_run` picks on the final pick's
-    plants; else the best by Deb's rules over the runs' chosen gains (a feasible run first,
-    then the lower fitness; else the smaller violation)."""
+    plants; else (or for a controller none of whose runs finished) the best by Deb's rules
+    over the runs' chosen gains (a feasible run first, then the lower fitness; else the
+    smaller violation)."""
     r = runs.assign(violation=run_violations(runs, evaluations))
-    if picks is not None:
-        ids = [final_pick.chosen_run(exp, picks, sub.run_id)
-               for _, sub in r.groupby("controller", sort=False)]
-        pick = [r.index[r.run_id == rid][0] for rid in ids]
-    else:
-        pick = [min(sub.index, key=lambda i: deb_key(r.best_fitness[i], r.violation[i]))
-                for _, sub in r.groupby("controller", sort=False)]
+    pick = []
+    for _, sub in r.groupby("controller", sort=False):
+        rid = final_pick.chosen_run(exp, picks, sub.run_id)
+        if rid is not None:
+            pick.append(sub.index[sub.run_id == rid][0])
+        else:  # no final pick, or none of these runs finished yet
+            pick.append(min(sub.index, key=lambda i: deb_key(r.best_fitness[i],
+                                                             r.violation[i])))
     return r.loc[pick].reset_index(drop=True)
 
 

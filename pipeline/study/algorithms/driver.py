@@ -81,11 +81,12 @@ def run_ask_tell(exp: Experiment, controller: str, seed: int, fitness, algorithm
                          lambda st: (st.algorithm, st.controller, st.seed, st.run_key),
                          None, None)  # the core's generator is in algo_state
     if state is not None:
+        # built first, also for a finished run: the core checks that its state is one it made
+        core = make_core(len(bounds), seed, state.algo_state)
         if progress is not None:  # generation 0 is the first batch: gen + 1 are done
             progress.update(state.gen + 1)
         if state.finished:
             return state
-        core = make_core(len(bounds), seed, state.algo_state)
         wall0 = state.wall_s
     else:
         core = make_core(len(bounds), seed, None)

@@ -159,9 +159,15 @@ class JADE:
         self.zero_decades = settings.zero_decades  # read by the driver (its module docstring)
         self._rng = core_generator(seed, state)
         if state is not None:
+            made = state.get("zero_decades", 0.0)  # a state from before the gene scale: linear
+            if made != settings.zero_decades:
+                raise ValueError(f"the checkpoint's JADE run searched a gene scale of {made:g} "
+                                 f"decades, this JADE {settings.zero_decades:g}: tune again "
+                                 "without --resume")
             self.state = state
             return
-        self.state = {"n": int(n), "x": None, "f": None, "archive": np.zeros((0, n)),
+        self.state = {"n": int(n), "zero_decades": settings.zero_decades,
+                      "x": None, "f": None, "archive": np.zeros((0, n)),
                       "mu_f": settings.mu_f0, "mu_cr": settings.mu_cr0, "stall": 0,
                       "restarts": 0, "refill": False, "pending": None, "pending_fcr": None,
                       "all_x": np.zeros((0, n)), "all_f": np.zeros(0),
