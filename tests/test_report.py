@@ -28,7 +28,7 @@ from pipeline.report.results import Setup, labelled_runs, load_results
 from pipeline.report.sections.tuning import section_controllers
 from pipeline.report.thesis import THESIS_ABSTRACT, THESIS_REPORTED, thesis_reported
 from pipeline.storage import read_meta, write_table
-from pipeline.tables import TUNE_TABLES
+from pipeline.tables import TUNE_TABLES, scenario_label
 from twmr_core import GENE_NAMES, THESIS_GAINS, RobotParams
 from twmr_core.metrics import metrics_from_series
 
@@ -159,7 +159,7 @@ def test_tracking_table_equals_the_parquet_files(built):
     md = _md_table((out / "README.md").read_text(), "## 2. Tracking")
     assert len(md) - 1 == len(tab)
     for cells, (_, r) in zip(md[1:], tab.iterrows(), strict=True):
-        assert cells[0] == r["scenario"]
+        assert cells[0] == r["scenario_label"]  # the page shows the readable label
         assert cells[4] == fmt(r["thesis_gains_here"]) and cells[5] == fmt(r["tuned_gains_here"])
         assert cells[3] == ("—" if math.isnan(r["thesis_reported"]) else fmt(r["thesis_reported"]))
 
@@ -406,7 +406,9 @@ def test_report_text_is_the_one_before_the_split(built):
     assert before.count(_OLD_PENALTY_NOTE) == 1 and before.count(_OLD_GA_LINE) == 1
     now = _normalise((built / "report" / "README.md").read_text(encoding="utf-8"))
     expected = (before.replace(_OLD_PENALTY_NOTE, _NEW_PENALTY_NOTE)
-                .replace(_OLD_GA_LINE, _NEW_GA_LINE))
+                .replace(_OLD_GA_LINE, _NEW_GA_LINE)
+                # the page now names the offset starts' heading as a multiple of π
+                .replace(", 1.571]", ", π/2]"))
     assert _without_figures(now) == _without_figures(expected)
     assert "simulated here" in now.split("## 6. Figures")[1]
 
@@ -454,3 +456,22 @@ def test_a_small_weight_does_not_hide_a_divergence(built, tmp_path):
     # the runs' own flags come from evaluations.parquet: a tiny tune's best runs all converge
     ev = pd.read_parquet(built / "results" / "tiny" / "evaluations.parquet")
     assert not rs.runs["best_diverged"].any() and ev["diverged"].any()
+
+
+def test_every_csv_with_scenarios_names_them_readably(built):
+    """Each report table keyed by scenario carries the readable label next to the key, as the
+    tune tables do; the page shows only the label."""
+    labels = {sc.name: scenario_label(str(sc.trajectory), sc.q0)
+              for sc in Setup.from_config(None).scenarios}
+    keyed = 0
+    for path in sorted((built / "report" / "tables").glob("*.csv")):
+        df = pd.read_csv(path)
+        if "scenario" not in df.columns or not df["scenario"].isin(list(labels)).any():
+            continue
+        keyed += 1
+        assert list(df.columns).index("scenario_label") == list(df.columns).index("scenario") + 1
+        assert (df["scenario_label"] == df["scenario"].map(labels)).all(), path.name
+    assert keyed >= 5
+    assert "line [2, 1, π/2]" in set(labels.values())
+    page = (built / "report" / "README.md").read_text(encoding="utf-8")
+    assert "line [2, 1, 1.571]" not in page and "line [2, 1, π/2]" in page

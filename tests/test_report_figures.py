@@ -5,6 +5,7 @@ beside ours, the eight runs a full lap."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pandas as pd
@@ -92,3 +93,22 @@ def test_the_eight_runs_one_full_lap():
         # one lap: the reference comes back to its start
         assert math.hypot(df["x_ref"].iloc[-1] - df["x_ref"].iloc[0],
                           df["y_ref"].iloc[-1] - df["y_ref"].iloc[0]) < 1e-2
+
+
+def test_the_full_lap_runs_each_tuned_set_on_its_own_experiments_plant():
+    """A set tuned with the torque limit keeps it on its full lap; the thesis's gains keep the
+    main experiment's ideal actuators."""
+    setup = Setup.from_config(None)
+    limited = replace(setup, scenarios=tuple(
+        replace(sc, T=0.05, plant=(sc.plant or setup.nominal).replace(saturation=True))
+        for sc in setup.scenarios))
+    tuned = simulate_set("afsmc", THESIS_GAINS["afsmc"], limited)
+    lap = _full_lap_eight(setup, "afsmc", "thesis", [("limited", tuned)],
+                          {sc.name: sc.name for sc in setup.scenarios}, {"limited": limited})
+    tau_max = setup.nominal.tau_max
+    for runs in lap.values():
+        assert runs["limited"]["t"].iloc[-1] >= EIGHT_PERIOD - 1e-9
+        applied = runs["limited"][["tau_r", "tau_l"]].abs().to_numpy().max()
+        assert applied <= tau_max + 1e-12
+        # the Table 5.2 gains need far more than tau_max without the limit (SPEC §12)
+        assert runs["thesis"][["tau_r", "tau_l"]].abs().to_numpy().max() > 10 * tau_max

@@ -5,6 +5,7 @@ comparison in results/tuners/."""
 from __future__ import annotations
 
 import math
+import re
 
 import pandas as pd
 import pytest
@@ -39,7 +40,10 @@ def built(tmp_path_factory):
 def test_the_tuner_section_shows_the_comparison_table_and_figure(built):
     root, table = built
     text = (root / "report" / "README.md").read_text()
-    assert "## 8. Which tuner" in text and "(figures/tuners.png)" in text
+    # no robustness results here: the tuner section is the 7th, no number skipped
+    assert "## 7. Which tuner" in text and "(figures/tuners.png)" in text
+    numbers = [int(m) for m in re.findall(r"^## (\d+)\. ", text, flags=re.M)]
+    assert numbers == list(range(1, len(numbers) + 1))
     assert (root / "report" / "figures" / "tuners.png").stat().st_size > 0
     shown = pd.read_csv(root / "report" / "tables" / "tuners.csv")
     expected = summary_table(table)

@@ -20,6 +20,7 @@ from twmr_core import THESIS_GAINS
 
 from ..config import load_experiment
 from ..errors import UserError
+from ..tables import scenario_label
 from ..tune import summary, tune_experiment
 from .markdown import Document
 from .results import (
@@ -189,6 +190,8 @@ def _write(results: Path, out: Path, log, main: str | None):
         result_sets = [first] + [e for e in result_sets if e is not first]
     setup = first.setup if first else Setup.from_config(None)
     doc = Document(out)
+    for sc in [*setup.scenarios, *(s for rs in result_sets for s in rs.setup.scenarios)]:
+        doc.scenario_labels.setdefault(sc.name, scenario_label(str(sc.trajectory), sc.q0))
 
     log("report: simulating the thesis's gains")
     thesis_af = simulate_set("afsmc", THESIS_GAINS["afsmc"], setup)
@@ -205,7 +208,7 @@ def _write(results: Path, out: Path, log, main: str | None):
         tuned_gains = run_genes(best)
         tuned_label = f"tuned {ctrl.upper()} (best seed, {best['seed']})"
     # the same controller tuned by the other experiments (e.g. with saturation), for the figures
-    others, retuned = [], []
+    others, retuned, setups = [], [], {}
     names = [sc.name for sc in setup.scenarios]
     for rs in result_sets:
         if (rs is first or ctrl not in set(rs.runs["controller"])
@@ -213,6 +216,7 @@ def _write(results: Path, out: Path, log, main: str | None):
             continue
         b, stored, res = _reproduce_best(rs, ctrl, rs.setup)
         others.append((f"tuned {ctrl.upper()}, {rs.name} (seed {b['seed']})", res))
+        setups[others[-1][0]] = rs.setup
         if _same_experiment(first, rs):
             retuned.append((rs.name, f"tuned {ctrl.upper()} by {b.get('algorithm', 'ga')} "
                                      f"({rs.name}, best seed, {b['seed']})", stored))
@@ -261,9 +265,9 @@ def _write(results: Path, out: Path, log, main: str | None):
     if tuned_res is not None:
         others.insert(0, (tuned_label, tuned_res))
     section_figures(doc, setup, ctrl, thesis_main, others, result_sets, runs, thesis_fitness,
-                    setup.plant.tau_max)
+                    setup.plant.tau_max, setups)
     if rob_tables:
-        doc.h(2, "7. Robustness")
+        doc.section("Robustness")
         doc.p(robustness.robustness_section(results, doc.out))
         doc.figures += [p.relative_to(doc.out).as_posix()
                         for p in sorted((doc.out / "figures").glob("*.png"))
@@ -274,7 +278,7 @@ def _write(results: Path, out: Path, log, main: str | None):
         section_tuners(doc, tuners_table)
     if has_results(results):
         log("report: tuning for the real robot")
-        doc.h(2, "9. Tuning for the real robot")
+        doc.section("Tuning for the real robot")
         section_real_robot(doc, results)
     (out / "README.md").write_text(doc.text(), encoding="utf-8")
     (out / "headline.md").write_text(headline_md(doc), encoding="utf-8")

@@ -70,6 +70,20 @@ def short(x: float) -> str:
     return f"{x:.3g}" if abs(x) < 1e5 else f"{x:.2e}"
 
 
+def with_scenario_labels(df: pd.DataFrame, labels: dict) -> pd.DataFrame:
+    """``df`` with a ``scenario_label`` column ('line [2, 1, π/2]') right after its
+    ``scenario`` column (the key of the tune tables, 'line [2, 1, 1.571]'), as in
+    metrics.parquet; ``df`` itself when it has no ``scenario`` column, already has the labels,
+    or none of its scenarios is in ``labels``."""
+    if ("scenario" not in df.columns or "scenario_label" in df.columns
+            or not df["scenario"].isin(list(labels)).any()):
+        return df
+    out = df.copy()
+    out.insert(out.columns.get_loc("scenario") + 1, "scenario_label",
+               [labels.get(v, v) for v in out["scenario"]])
+    return out
+
+
 def md_table(df: pd.DataFrame, formats: dict | None = None) -> str:
     """A DataFrame as a GitHub Markdown table (numbers through :func:`fmt`, '|' escaped).
 
@@ -123,6 +137,19 @@ class Document:
     tables: dict = field(default_factory=dict)
     figures: list = field(default_factory=list)
     headline_md: str = ""
+    scenario_labels: dict = field(default_factory=dict)
+    next_section: int = 7
+
+    def label(self, name: str) -> str:
+        """A scenario's readable label ('line [2, 1, π/2]') from its key ('line [2, 1,
+        1.571]'), or ``name`` itself when it is no known scenario's key."""
+        return self.scenario_labels.get(name, name)
+
+    def section(self, title: str):
+        """A numbered level-2 heading after the six fixed sections: 7, 8, … in the order the
+        optional sections (robustness, tuners, real robot) appear, so no number is skipped."""
+        self.h(2, f"{self.next_section}. {title}")
+        self.next_section += 1
 
     def h(self, level: int, text: str):
         self.parts.append(f"{'#' * level} {text}\n")
@@ -135,11 +162,17 @@ class Document:
         """Add a table: ``df`` goes to tables/<name>.csv, ``md`` (default ``df``) to the page."""
         path = self.out / "tables" / f"{name}.csv"
         path.parent.mkdir(parents=True, exist_ok=True)
+        page = df if md is None else md
+        df = with_scenario_labels(df, self.scenario_labels)
         df.to_csv(path, index=False)
         self.tables[name] = df
         if caption:
             self.p(caption)
-        self.parts.append(md_table(df if md is None else md, formats))
+        if self.scenario_labels:  # the page shows the readable labels, rows and columns
+            page = page.rename(columns=self.scenario_labels)
+            if "scenario" in page.columns:
+                page = page.assign(scenario=page["scenario"].map(self.label))
+        self.parts.append(md_table(page, formats))
         self.p(f"CSV: [tables/{name}.csv](tables/{name}.csv)")
 
     def figure(self, path: Path, caption: str):

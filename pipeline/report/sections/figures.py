@@ -27,7 +27,7 @@ EIGHT_PERIOD = 20.0 * math.pi
 
 def section_figures(doc: Document, setup: Setup, ctrl: str, thesis_runs: dict,
                     tuned_sets: list, result_sets: list[ResultSet], runs: pd.DataFrame | None,
-                    thesis_fitness: dict, tau_max: float):
+                    thesis_fitness: dict, tau_max: float, setups: dict | None = None):
     """All figures.
 
     Parameters
@@ -37,6 +37,8 @@ def section_figures(doc: Document, setup: Setup, ctrl: str, thesis_runs: dict,
     runs : labelled runs (:func:`pipeline.report.results.labelled_runs`), or None
     thesis_fitness : {label: (fitness, diverged)} of the thesis's gains
     tau_max : float — the wheel-torque limit [N m]
+    setups : {label of tuned_sets: Setup} — the experiment each tuned set comes from, whose
+        plant its full lap of the eight runs on (default: ``setup``)
     """
     fig_dir = doc.out / "figures"
     doc.h(2, "6. Figures")
@@ -57,14 +59,15 @@ def section_figures(doc: Document, setup: Setup, ctrl: str, thesis_runs: dict,
     doc.figure(run_figures.xy_paths(by_scen, fig_dir / "xy_paths.png"),
                f"XY path against the reference over the horizon, {ctrl.upper()} (Figs 5.5, "
                "5.9, 5.14)")
-    lap = _full_lap_eight(setup, ctrl, thesis_label, tuned_sets[:1], labels)
+    lap = _full_lap_eight(setup, ctrl, thesis_label, tuned_sets, labels, setups or {})
     if lap:
         doc.figure(run_figures.xy_paths(
             lap, fig_dir / "xy_paths_eight_full_lap.png",
             f"One full lap of the eight ({EIGHT_PERIOD:.1f} s; gains tuned on "
             f"{max(sc.T for sc in setup.scenarios):g} s)"),
             f"XY path over one full lap of the eight (its period 20π s = {EIGHT_PERIOD:.1f} s), "
-            f"{ctrl.upper()}")
+            f"{ctrl.upper()}: the thesis's gains and the gains tuned by every experiment with "
+            "these scenarios, each on the plant of its own experiment")
     for i, (name, d) in enumerate(by_scen.items(), start=1):
         doc.figure(run_figures.errors(d, f"Tracking errors, {ctrl.upper()}, {name}",
                                       fig_dir / f"errors_{i}.png"),
@@ -142,22 +145,26 @@ def reported_frame(setup: Setup, labels: dict, sets: list) -> pd.DataFrame:
 
 
 def _full_lap_eight(setup: Setup, ctrl: str, thesis_label: str, tuned_sets: list,
-                    labels: dict) -> dict:
+                    labels: dict, setups: dict | None = None) -> dict:
     """{panel title: {label: frame}}: the eight scenarios of ``setup`` (those without a
     disturbance or noise series, which are sampled for their own horizon) re-run for one full
     period, with the thesis's gains and the gains of ``tuned_sets`` (read back from their
-    runs' parameters)."""
-    eights = [sc for sc in setup.scenarios if str(sc.trajectory) == "eight"
-              and sc.disturbance is None and sc.noise is None]
-    if not eights:
+    runs' parameters), each on the setup ``setups[label]`` of its experiment (default:
+    ``setup``)."""
+    def lap(s: Setup) -> Setup:
+        return replace(s, scenarios=tuple(
+            replace(sc, T=math.ceil(EIGHT_PERIOD / sc.dt) * sc.dt) for sc in s.scenarios
+            if str(sc.trajectory) == "eight" and sc.disturbance is None and sc.noise is None))
+
+    if not lap(setup).scenarios:
         return {}
-    lap = replace(setup, scenarios=tuple(
-        replace(sc, T=math.ceil(EIGHT_PERIOD / sc.dt) * sc.dt) for sc in eights))
-    gain_sets = [(thesis_label, THESIS_GAINS[ctrl])]
-    gain_sets += [(label, res[eights[0].name].params["gains"]) for label, res in tuned_sets]
+    first = lap(setup).scenarios[0].name
+    gain_sets = [(thesis_label, THESIS_GAINS[ctrl], setup)]
+    gain_sets += [(label, res[first].params["gains"], (setups or {}).get(label, setup))
+                  for label, res in tuned_sets]
     out = {}
-    for label, gains in gain_sets:
-        for name, r in simulate_set(ctrl, gains, lap).items():
-            out.setdefault(f"{labels[name]}, 0 … {r.log[-1, 0]:.1f} s", {})[label] = (
+    for label, gains, s in gain_sets:
+        for name, r in simulate_set(ctrl, gains, lap(s)).items():
+            out.setdefault(f"{labels.get(name, name)}, 0 … {r.log[-1, 0]:.1f} s", {})[label] = (
                 r.to_pandas())
     return out

@@ -117,7 +117,7 @@ def _note_singular(doc: Document, setup: Setup, thesis_runs: dict,
            f"{-lam3 / lam2:.3f} m is singular. The project replaces |den| < "
            f"{setup.options.den_eps:g} by ±{setup.options.den_eps:g} and counts how often. "
            f"With Table 5.2 gains: guard fired {sum(guards.values())} times; smallest |den| per "
-           f"scenario: " + ", ".join(f"{k}: {v:.3g}" for k, v in mins.items()) + ".")
+           f"scenario: " + ", ".join(f"{doc.label(k)}: {v:.3g}" for k, v in mins.items()) + ".")
     ga_lines = []
     for exp in experiments:
         if "guard_count" in exp.metrics:
@@ -176,7 +176,7 @@ def _note_reported(doc: Document, setup: Setup):
         ref = s.reference()[0]
         e0 = math.hypot(ref[0] - s.q0[0], ref[1] - s.q0[1])
         th0 = abs(math.remainder(ref[2] - s.q0[2], 2 * math.pi))
-        init.append(f"{s.name}: e_pos(0) = {e0:.3f} m, |e_θ(0)| = {th0:.3f} rad")
+        init.append(f"{doc.label(s.name)}: e_pos(0) = {e0:.3f} m, |e_θ(0)| = {th0:.3f} rad")
     # RMS e_pos^2 = RMS e_x^2 + RMS e_y^2 holds exactly for one run (mean of e_x^2 + e_y^2)
     cons = []
     for (traj, q0), v in THESIS_REPORTED.items():

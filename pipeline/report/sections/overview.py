@@ -8,6 +8,7 @@ import numpy as np
 import pandas as pd
 
 from ...storage import read_meta
+from ...tables import scenario_label
 from ..divergence import quantile_diverged
 from ..markdown import Document, fmt_fitness, md_table, na_missing
 from ..results import ResultSet, Setup
@@ -44,7 +45,8 @@ def intro(results: Path, result_sets: list[ResultSet], setup: Setup,
                         if rs.left_out else ""))
     sc = setup.scenarios
     plant = "" if result_sets else f"; plant: {plant_text(setup)}"
-    lines.append(f"- scenarios: {'; '.join(s.name for s in sc)} (T = {sc[0].T:g} s, "
+    names = "; ".join(scenario_label(str(s.trajectory), s.q0) for s in sc)
+    lines.append(f"- scenarios: {names} (T = {sc[0].T:g} s, "
                  f"dt = {sc[0].dt * 1e3:g} ms){plant}")
     lines.append("- contents: [1 gains](#1-gains-tables-51-52), "
                  "[2 tracking](#2-tracking-tables-5356), "
@@ -69,7 +71,7 @@ def headline(doc: Document, setup: Setup, thesis_runs: dict, tuned_metrics: dict
     """
     rows = []
     for sc in setup.scenarios:
-        rows.append({"scenario": sc.name,
+        rows.append({"scenario": doc.label(sc.name),
                      "thesis reported": na_missing(thesis_reported(sc).get("rms_e_pos")),
                      f"Table {table_no(ctrl)} gains here": thesis_runs[sc.name]
                      .metrics["rms_e_pos"],

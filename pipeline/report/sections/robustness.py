@@ -30,7 +30,7 @@ from ...robustness import OUT_FILE, SUCCESS_TOL, summarize
 from ...storage import read_meta
 from ...tables import scenario_label
 from ..figures.robustness import CONDITION_LABELS, boxes, success_bars
-from ..markdown import md_table, pct, short
+from ..markdown import md_table, pct, short, with_scenario_labels
 
 SUPPORT_SUCCESS = 0.90     # success rate that counts as robust [-]
 SUPPORT_DROP = 0.05        # largest drop of the success rate a disturbance may cause [-]
@@ -176,7 +176,10 @@ def experiment_section(path: Path, out_dir: Path) -> str:
     per_scen = (best.groupby(["controller", "saturation", "disturbed", "scenario"], sort=False)
                 .agg(success_rate=("success", "mean"), median_rms_e_pos=("rms_e_pos", "median"),
                      median_max_abs_tau=("max_abs_tau", "median")).reset_index())
-    per_scen.to_csv(tab_dir / f"{stem}_scenarios.csv", index=False)
+    titles = {sc["name"]: scenario_label(sc["trajectory"], sc["q0"])
+              for sc in cfg.get("scenarios") or [] if "name" in sc}
+    with_scenario_labels(per_scen, titles).to_csv(tab_dir / f"{stem}_scenarios.csv",
+                                                  index=False)
 
     unc = cfg.get("uncertainty", {})
     dist = rob.get("disturbed_condition", {}).get("disturbance", {})
@@ -217,8 +220,6 @@ def experiment_section(path: Path, out_dir: Path) -> str:
     lines.append(f"CSV: [tables/{stem}_summary.csv](tables/{stem}_summary.csv), per scenario: "
                  f"[tables/{stem}_scenarios.csv](tables/{stem}_scenarios.csv)\n")
 
-    titles = {sc["name"]: scenario_label(sc["trajectory"], sc["q0"])
-              for sc in cfg.get("scenarios") or [] if "name" in sc}
     figs = [
         (boxes(best, "rms_e_pos", "RMS e_pos [m]",
                 f"{exp_title}: RMS position error over {n_draws} perturbed robots x scenarios",

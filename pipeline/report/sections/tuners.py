@@ -48,7 +48,7 @@ def section_tuners(doc: Document, path: Path):
                              (meta.get("config") or {}).get("fitness", {}).get("metric", "itae"))
     seeds = sorted(table["seed"].unique())
     n_max = int(table["budget"].max())
-    doc.h(2, "8. Which tuner: the built-in algorithms on one fitness and budget")
+    doc.section("Which tuner: the built-in algorithms on one fitness and budget")
     lines = [f"`twmr compare-tuners` on experiment {meta.get('experiment', '?')} "
              f"(config {meta.get('config_hash', '?')}): every algorithm of the registry on the "
              f"same fitness, {n_max} evaluations per run (the GA spends fewer: it does not "
