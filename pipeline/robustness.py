@@ -11,7 +11,9 @@ import dataclasses
 import math
 import sys
 import time
+from collections import Counter
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -166,6 +168,16 @@ def _chosen(exp: Experiment, sub: pd.DataFrame, fit, viol, picks) -> int:
     return min(range(len(fit)), key=lambda j: deb_key(fit[j], viol[j]))
 
 
+class TaskKey(NamedTuple):
+    """What one task of the study evaluates: draws from ``k0`` on, with or without the
+    disturbance and the torque limit, the runs of ``controller``."""
+
+    k0: int
+    disturbed: bool
+    saturation: bool
+    controller: str
+
+
 def _evaluate(key, controller, genes, packed, nominal, options):
     """One task (top level, picklable): metrics of a block of runs on a block of scenarios."""
     return key, evaluate_batch(controller, genes, packed, nominal, options)
@@ -189,7 +201,7 @@ def _tasks(exp, conds, genes, draws, seed, chunk):
                 pk = dataclasses.replace(packed, plants=np.stack(
                     [actuator(sc.plant, sat).to_array() for sc in scen]))
                 for ctrl, g in genes.items():
-                    yield delayed(_evaluate)((k0, dist_on, sat, ctrl), ctrl, g, pk,
+                    yield delayed(_evaluate)(TaskKey(k0, dist_on, sat, ctrl), ctrl, g, pk,
                                              exp.nominal, exp.options)
 
 
@@ -198,17 +210,14 @@ class _Progress:
     plain line per run when the last task of its controller is done (run_id, the run's nominal
     fitness, the elapsed time). Disabled: silent."""
 
-    def __init__(self, tasks: list, run_info: list, enabled: bool):
+    def __init__(self, keys: list[TaskKey], run_info: list, enabled: bool):
         from tqdm.auto import tqdm
 
         self.enabled, self.t0 = enabled, time.perf_counter()
-        self.left = {}
-        for t in tasks:
-            ctrl = t[1][0][3]
-            self.left[ctrl] = self.left.get(ctrl, 0) + 1
+        self.left = Counter(k.controller for k in keys)
         self.run_info = run_info
         self.lines = enabled and not sys.stderr.isatty()
-        self.bar = tqdm(total=len(tasks), desc="robustness", unit="task", file=sys.stderr,
+        self.bar = tqdm(total=len(keys), desc="robustness", unit="task", file=sys.stderr,
                         disable=None if enabled and not self.lines else True)
 
     def __enter__(self) -> _Progress:
@@ -219,7 +228,8 @@ class _Progress:
 
     def done(self, result):
         """Count one finished task (``(key, metrics)`` of :func:`_evaluate`); returns it."""
-        ctrl = result[0][3]
+        key, _ = result
+        ctrl = key.controller
         self.bar.update(1)
         self.left[ctrl] -= 1
         if self.lines and self.left[ctrl] == 0:
@@ -289,7 +299,7 @@ def study(exp: Experiment, runs: pd.DataFrame, draws: int, seed: int, n_jobs: in
         done = (f(*a, **kw) for f, a, kw in tasks)
     else:
         done = Parallel(n_jobs=n_jobs, backend=backend, return_as="generator")(tasks)
-    with _Progress(tasks, run_info, enabled=progress) as bar:
+    with _Progress([args[0] for _, args, _ in tasks], run_info, enabled=progress) as bar:
         results = [bar.done(r) for r in done]
 
     info = {c: [r for r in run_info if r["controller"] == c] for c in ctrl_order}
