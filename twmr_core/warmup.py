@@ -49,7 +49,8 @@ def _steps():
          lambda: evaluate_batch("afsmc", genes, scenarios, kernel="fast")),
         ("reference batch kernel (kernels.reference._batch)",
          lambda: evaluate_batch("afsmc", genes, scenarios, kernel="plain")),
-        ("logged run (simulate)", lambda: simulate("afsmc", scenario=scenarios[0])),
+        ("logged run (simulate; reuses reference._run from step 2)",
+         lambda: simulate("afsmc", scenario=scenarios[0])),
     )
 
 
@@ -156,7 +157,8 @@ def warm_up(out=sys.stderr, jobs: int | None = None) -> float:
           "a cached step takes well under a second)", file=out, flush=True)
     dots = _Dots(out)
     if parallel:
-        print("  compiling ", end="", file=out, flush=True)
+        print("  compiling (a dot per function, from both processes) ", end="", file=out,
+              flush=True)
         results = _in_children(out)
         print(file=out, flush=True)
         for n, label in enumerate(labels, 1):
