@@ -33,7 +33,8 @@ from .results import (
     run_genes,
     run_metrics,
 )
-from .sections import robustness
+from .sections import real_robot as real_robot_section
+from .sections import robustness, tuners
 from .sections.feasibility import section_feasibility, section_saturation
 from .sections.figures import section_figures
 from .sections.notes import section_notes
@@ -231,8 +232,14 @@ def _write(results: Path, out: Path, log, main: str | None):
                 thesis_fitness[label] = rs.setup.fitness(c, THESIS_GAINS[c])
 
     rob_tables = robustness.find_tables(results)
+    tuners_table = find_tuners(results)
+    real_robot = has_results(results)
+    optional = [entry for entry, present in (
+        (("robustness", robustness.TITLE), bool(rob_tables)),
+        (("tuners", tuners.TITLE), tuners_table is not None),
+        (("real robot", real_robot_section.TITLE), real_robot)) if present]
     doc.h(1, "twmr report: the thesis's AFSMC/SMC comparison, reproduced")
-    doc.p(intro(results, result_sets, setup, bool(rob_tables)))
+    doc.p(intro(results, result_sets, setup, optional))
     headline(doc, setup, thesis_main, tuned_metrics, tuned_label, ctrl, runs, thesis_fitness)
     if runs is not None:
         section_gains(doc, runs)
@@ -267,18 +274,18 @@ def _write(results: Path, out: Path, log, main: str | None):
     section_figures(doc, setup, ctrl, thesis_main, others, result_sets, runs, thesis_fitness,
                     setup.plant.tau_max, setups)
     if rob_tables:
-        doc.section("Robustness")
+        doc.section(robustness.TITLE)
         doc.p(robustness.robustness_section(results, doc.out))
         doc.figures += [p.relative_to(doc.out).as_posix()
                         for p in sorted((doc.out / "figures").glob("*.png"))
                         if p.relative_to(doc.out).as_posix() not in doc.figures]
-    tuners_table = find_tuners(results)
     if tuners_table is not None:
         log(f"report: the tuner comparison of {tuners_table}")
         section_tuners(doc, tuners_table)
-    if has_results(results):
-        log("report: tuning for the real robot")
-        doc.section("Tuning for the real robot")
+    if real_robot:
+        log(f"report: the real-robot section from {results / real_robot_section.NAME} "
+            "(reads its tune, tunes nothing)")
+        doc.section(real_robot_section.TITLE)
         section_real_robot(doc, results)
     (out / "README.md").write_text(doc.text(), encoding="utf-8")
     (out / "headline.md").write_text(headline_md(doc), encoding="utf-8")

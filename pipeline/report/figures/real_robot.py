@@ -7,16 +7,46 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..thesis import table_no
 from .style import colours, save, subplots
+
+_KIND_WORDS = {"population": "population members", "chosen": "chosen gains",
+               "thesis": "thesis's own gains", "front": "front members"}
+OFF_SCALE = 3.0  # a thesis point this many spans of the tuned points above them is off scale
+
+
+def _thesis(ax, th: pd.DataFrame, tuned: pd.Series, label: str):
+    """Draw the thesis point(s) ``th``: in place, or, when one lies more than
+    :data:`OFF_SCALE` spans of the ``tuned`` RMS values above them, at the top of an axis that
+    spans the tuned points, as an upward arrow marked with its RMS [m]."""
+    lo, hi = (float(tuned.min()), float(tuned.max())) if len(tuned) else (0.0, np.inf)
+    span = max(hi - lo, 1e-3 * hi)
+    if float(th.rms_e_pos.max()) <= hi + OFF_SCALE * span:
+        ax.scatter(th.max_abs_tau, th.rms_e_pos, s=70, marker="X", color="tab:red",
+                   label=label, zorder=3)
+        return
+    top = hi + 0.25 * span
+    ax.set_ylim(lo - 0.08 * span, top)
+    y = np.minimum(th.rms_e_pos.to_numpy(float), top)
+    ax.scatter(th.max_abs_tau, y, s=70, marker="X", color="tab:red", clip_on=False,
+               zorder=4, label=f"{label}, off scale ↑")
+    for x, v, yy in zip(th.max_abs_tau, th.rms_e_pos, y, strict=True):
+        if v > top:
+            ax.annotate(f"↑ {v:.3g} m (off scale)", (x, yy), xytext=(0, -14),
+                        textcoords="offset points", ha="center", fontsize=7,
+                        color="tab:red")
 
 
 def tradeoff(points: pd.DataFrame, tau_max: float, path: Path) -> Path:
     """One panel per controller: every final-population member (x: commanded peak |τ| over the
     tuning scenarios [N m], log scale; y: RMS e_pos summed over them [m]), feasible ones
     filled, infeasible hollow; the runs' chosen gains as stars (hollow: infeasible), the
-    thesis's gains as a cross, the members of a multi-objective front (kind 'front') as
-    squares, and the actuator limit τ_max as a vertical line. A diverged point (NaN RMS) is
-    not drawn; the panel's title counts them.
+    thesis's own gains (Table 5.2 / 5.1) as a cross, the members of a multi-objective front
+    (kind 'front') as squares, and the actuator limit τ_max as a vertical line. The y axis
+    spans the tuned points (population, chosen, front); a thesis point far above them
+    (:data:`OFF_SCALE` spans) sits on the top edge with an arrow and its value, so the
+    population stays readable. A diverged point (NaN RMS) is not drawn; the panel's title
+    counts them.
 
     Parameters
     ----------
@@ -44,8 +74,8 @@ def tradeoff(points: pd.DataFrame, tau_max: float, path: Path) -> Path:
                        label=f"chosen gains (one per seed), {'feasible' if feas else 'infeasible'}")
         th = sel[sel.kind == "thesis"]
         if len(th):
-            ax.scatter(th.max_abs_tau, th.rms_e_pos, s=70, marker="X", color="tab:red",
-                       label="thesis-tuned gains", zorder=3)
+            _thesis(ax, th, sel[sel.kind != "thesis"].rms_e_pos,
+                    f"thesis's own gains (Table {table_no(c)})")
         fr = sel[sel.kind == "front"]
         if len(fr):
             ax.scatter(fr.max_abs_tau, fr.rms_e_pos, s=30, marker="s", facecolors="none",
@@ -53,9 +83,10 @@ def tradeoff(points: pd.DataFrame, tau_max: float, path: Path) -> Path:
         ax.axvline(tau_max, color="grey", ls="--", lw=1, label=f"τ_max = {tau_max:g} N m")
         ax.set_xscale("log")
         n_div = len(every) - len(sel)
-        kinds = ", ".join(sorted(set(every.kind) - set(sel.kind)))
-        ax.set_title(c + (f" ({n_div} diverged not drawn{': ' + kinds if kinds else ''})"
-                          if n_div else ""), fontsize=9)
+        kinds = ", ".join(_KIND_WORDS[k] for k in sorted(set(every[every.rms_e_pos.isna()]
+                                                             .kind)))
+        ax.set_title(c + (f" ({n_div} diverged, not drawn: {kinds})" if n_div else ""),
+                     fontsize=9)
         ax.set_xlabel("commanded peak |τ| over the scenarios [N m]")
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=6, loc="best")

@@ -28,9 +28,37 @@ def plant_text(setup: Setup) -> str:
     return (" and ".join(parts) + f" in the plant (anti-windup: {setup.options.anti_windup})")
 
 
+FIXED_SECTIONS = (("1 gains", "1. Gains (Tables 5.1, 5.2)"),
+                  ("2 tracking", "2. Tracking (Tables 5.3–5.6)"),
+                  ("3 SMC vs AFSMC", "3. SMC against AFSMC over seeds"),
+                  ("4 feasibility", "4. Feasibility: peak wheel torque against τ_max"),
+                  ("5 reproduction notes", "5. Reproduction notes"),
+                  ("6 figures", "6. Figures"))
+FIRST_OPTIONAL = 7  # the number of the first optional section (Document.next_section)
+
+
+def anchor(heading: str) -> str:
+    """The anchor GitHub gives a heading: lower case, punctuation but '-' and '_' dropped,
+    spaces as '-' ('7. Robustness' -> '7-robustness')."""
+    kept = "".join(ch for ch in heading.strip().lower()
+                   if ch.isalnum() or ch in "-_ ")
+    return kept.replace(" ", "-")
+
+
+def contents(optional: list[tuple[str, str]] = ()) -> str:
+    """The contents line: the six fixed sections, then the ``optional`` ones, each (short
+    name, heading title without its number) in the order the report writes them, numbered as
+    :meth:`pipeline.report.markdown.Document.section` numbers them."""
+    entries = list(FIXED_SECTIONS) + [(f"{i} {short}", f"{i}. {title}") for i, (short, title)
+                                      in enumerate(optional, start=FIRST_OPTIONAL)]
+    return "- contents: " + ", ".join(f"[{short}](#{anchor(title)})"
+                                      for short, title in entries)
+
+
 def intro(results: Path, result_sets: list[ResultSet], setup: Setup,
-          robustness: bool = False) -> str:
-    """The opening paragraph: sources, experiments, scenarios and the contents line."""
+          optional: list[tuple[str, str]] = ()) -> str:
+    """The opening paragraph: sources, experiments, scenarios and the contents line
+    (:func:`contents`, with the ``optional`` sections the report has)."""
     lines = ["Built by `twmr report` from the tune results under "
              f"`{results.as_posix()}/`. Every number here is computed from those Parquet files "
              "or simulated by this project; the thesis's own numbers appear only in the "
@@ -48,12 +76,7 @@ def intro(results: Path, result_sets: list[ResultSet], setup: Setup,
     names = "; ".join(scenario_label(str(s.trajectory), s.q0) for s in sc)
     lines.append(f"- scenarios: {names} (T = {sc[0].T:g} s, "
                  f"dt = {sc[0].dt * 1e3:g} ms){plant}")
-    lines.append("- contents: [1 gains](#1-gains-tables-51-52), "
-                 "[2 tracking](#2-tracking-tables-5356), "
-                 "[3 SMC vs AFSMC](#3-smc-against-afsmc-over-seeds), "
-                 "[4 feasibility](#4-feasibility-peak-wheel-torque-against-τ_max), "
-                 "[5 reproduction notes](#5-reproduction-notes), [6 figures](#6-figures)"
-                 + (", [7 robustness](#7-robustness)" if robustness else ""))
+    lines.append(contents(optional))
     return "\n".join(lines)
 
 

@@ -26,9 +26,10 @@ from ...study.constraints import deb_key
 from ...study.objective import nominal_scenarios
 from ...tableset import read_tables, table_meta
 from ..figures.real_robot import tradeoff
-from ..markdown import pct
+from ..markdown import fmt, pct
 
 NAME = "real_robot"
+TITLE = "Tuning for the real robot"  # the section's heading (after its number)
 PARETO_NAME = "real_robot_pareto"  # docs/research/issue9_pareto.py: NSGA-II (RMS, peak |τ|)
 _TAU = METRIC_NAMES.index("max_abs_tau")
 _RMS = METRIC_NAMES.index("rms_e_pos")
@@ -86,7 +87,8 @@ def _points(exp, runs: pd.DataFrame, pareto: pd.DataFrame,
     """Commanded peak |τ| and summed RMS e_pos of every final-population member, each run's
     chosen gains (``runs`` with a violation column), the thesis's gains and the feasible
     rank-0 members of a multi-objective ``front`` (a pareto table), on the experiment's
-    nominal scenarios."""
+    nominal scenarios. A point that diverges on any of them has ``diverged`` set, no RMS
+    (NaN) and is not ``feasible``, whatever its tuning said."""
     scen = nominal_scenarios(exp)
     rows = []
 
@@ -94,7 +96,9 @@ def _points(exp, runs: pd.DataFrame, pareto: pd.DataFrame,
         met = evaluate_batch(c, genes, scen, exp.nominal, exp.options)
         ok = ~(met[..., _DIV] != 0).any(axis=1)
         for j in range(len(genes)):
-            rows.append({"controller": c, "kind": kind, "feasible": bool(feasible[j]),
+            rows.append({"controller": c, "kind": kind,
+                         "feasible": bool(feasible[j]) and bool(ok[j]),
+                         "diverged": not ok[j],
                          "max_abs_tau": float(met[j, :, _TAU].max()),
                          "rms_e_pos": float(met[j, :, _RMS].sum()) if ok[j] else np.nan})
 
@@ -124,18 +128,48 @@ def _robustness_table(path: Path, chosen: pd.DataFrame) -> pd.DataFrame | None:
               "median_max_abs_tau"]]
 
 
+MEAN_RMS = "mean RMS e_pos over the scenarios not diverged [m]"
+WORST = "worst final e_pos [m]"
+
+
 def _tuning_vs_validation(chosen, metrics, validation) -> pd.DataFrame:
+    """Per chosen run and scenario set (tuning, validation): scenarios, successes,
+    divergences, the mean RMS e_pos over the scenarios that did not diverge (NaN if all did)
+    and the worst final e_pos (NaN when a scenario diverged: a diverged run's error is not
+    measured)."""
     rows = []
     for _, r in chosen.iterrows():
         for label, t in (("tuning", metrics), ("validation", validation)):
             sub = t[t.run_id == r.run_id]
-            ok = (sub.final_e_pos < SUCCESS_TOL) & ~sub.diverged.astype(bool)
+            div = sub.diverged.astype(bool)
+            ok = (sub.final_e_pos < SUCCESS_TOL) & ~div
             rows.append({"controller": r.controller, "run": r.run_id, "set": label,
                          "scenarios": len(sub), "succeeded": int(ok.sum()),
-                         "mean RMS e_pos [m]": float(sub.rms_e_pos.mean()),
-                         "worst final e_pos [m]": float(sub.final_e_pos.max()),
+                         "diverged": int(div.sum()),
+                         MEAN_RMS: float(sub.rms_e_pos[~div].mean()) if (~div).any()
+                         else np.nan,
+                         WORST: np.nan if div.any() else float(sub.final_e_pos.max()),
                          "median peak |τ| commanded [N m]": float(sub.max_abs_tau.median())})
     return pd.DataFrame(rows)
+
+
+def _div_or(value: float, diverged: bool) -> str:
+    """A cell of the page: 'div.' for a diverged run (as elsewhere in the report), else the
+    number."""
+    return "div." if diverged else fmt(value)
+
+
+def _per_scenario(validation: pd.DataFrame, chosen: pd.DataFrame) -> pd.DataFrame:
+    """The final e_pos [m] and the diverged flag of each chosen run on each validation
+    scenario: one row per scenario (``scenario`` key, ``scenario_label``), in the order of
+    the validation table, two columns per controller."""
+    val = validation[validation.run_id.isin(set(chosen.run_id))]
+    out = val.drop_duplicates("scenario")[["scenario", "scenario_label"]].reset_index(drop=True)
+    for c in chosen.controller:
+        sub = val[val.controller == c].set_index("scenario")
+        out[f"{c} final e_pos [m]"] = sub.final_e_pos.reindex(out.scenario).to_numpy()
+        out[f"{c} diverged"] = sub.diverged.astype(bool).reindex(out.scenario).to_numpy()
+    return out
 
 
 def verdict(rob: pd.DataFrame | None, tv: pd.DataFrame) -> str:
@@ -209,17 +243,24 @@ def section_real_robot(doc, results: Path, name: str = NAME) -> None:
         path = tradeoff(pts, exp.plant.tau_max, doc.out / "figures" / "real_robot_tradeoff.png")
         summ = pts.groupby(["controller", "kind"], sort=False).agg(
             points=("rms_e_pos", "size"), feasible=("feasible", "sum"),
-            diverged=("rms_e_pos", lambda x: int(x.isna().sum())),
+            diverged=("diverged", "sum"),
             min_peak_tau=("max_abs_tau", "min"), median_peak_tau=("max_abs_tau", "median"),
             min_rms=("rms_e_pos", "min"), median_rms=("rms_e_pos", "median")).reset_index()
-        doc.table("real_robot_tradeoff", pts, md=summ,
+        all_div = {c: (lambda v: "div." if np.isnan(v) else fmt(v))
+                   for c in ("min_rms", "median_rms")}  # NaN: every point diverged
+        front_txt = (f"; 'front': the feasible first front of `{PARETO_NAME}` "
+                     "(docs/research/issue9_pareto.py)" if front is not None else "")
+        doc.table("real_robot_tradeoff", pts, md=summ, formats=all_div,
                   caption="Commanded peak |τ| [N m] and summed RMS e_pos [m] on the nominal "
-                          "scenarios (saturated plant, the experiment's disturbance); 'front': "
-                          f"the feasible first front of `{PARETO_NAME}` "
-                          "(docs/research/issue9_pareto.py), when present:")
+                          "scenarios (saturated plant, the experiment's disturbance); a point "
+                          "that diverges on any of them has no RMS and is not feasible; "
+                          "'thesis': the thesis's own gains (Table 5.2 / 5.1)" + front_txt
+                          + ":")
         doc.figure(path, "Tracking against commanded peak torque on the nominal scenarios: "
-                         "final populations, chosen gains, the thesis's gains and the NSGA-II "
-                         "front, with τ_max")
+                         "final populations, chosen gains, the thesis's own gains"
+                         + (" and the NSGA-II (RMS, peak |τ|) front" if front is not None
+                            else f" (no NSGA-II front: `{PARETO_NAME}` is not in the "
+                                 "results)") + ", with τ_max")
     rob = _robustness_table(folder / OUT_FILE, chosen)
     if rob is not None:
         doc.table("real_robot_robustness", rob,
@@ -228,10 +269,18 @@ def section_real_robot(doc, results: Path, name: str = NAME) -> None:
                           "out from the tuning draws):")
     tv = _tuning_vs_validation(chosen, metrics, validation)
     doc.table("real_robot_validation", tv,
+              md=tv.assign(**{WORST: [_div_or(w, d > 0) for w, d in
+                                      zip(tv[WORST], tv.diverged, strict=True)]}),
               caption="Tuning scenarios against held-out validation scenarios, chosen gains, "
-                      f"success = final e_pos < {SUCCESS_TOL:g} m and not diverged:")
-    per = validation[validation.run_id.isin(set(chosen.run_id))].pivot_table(
-        index="scenario_label", columns="controller", values="final_e_pos")
-    doc.table("real_robot_validation_scenarios", per.reset_index(),
-              caption="Final e_pos [m] of the chosen gains on each validation scenario:")
+                      f"success = final e_pos < {SUCCESS_TOL:g} m and not diverged; the mean "
+                      "RMS e_pos is over the scenarios that did not diverge, and 'div.' "
+                      "marks a worst final e_pos that a diverged scenario makes unmeasured:")
+    per = _per_scenario(validation, chosen)
+    page = pd.DataFrame({"scenario": per.scenario_label})
+    for c in chosen.controller:
+        page[f"{c} final e_pos [m]"] = [_div_or(v, d) for v, d in zip(
+            per[f"{c} final e_pos [m]"], per[f"{c} diverged"], strict=True)]
+    doc.table("real_robot_validation_scenarios", per, md=page,
+              caption="Final e_pos [m] of the chosen gains on each validation scenario "
+                      "('div.': the run diverged there):")
     doc.p(verdict(rob, tv))

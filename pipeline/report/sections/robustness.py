@@ -8,7 +8,11 @@ is simulated here.
 
 Each thesis claim gets one plain sentence with the numbers behind it, for the ideal actuator (the
 thesis's setting) and for the saturated one (|tau| <= tau_max), judged by fixed criteria stated
-in the text (:data:`CRITERIA`), computed on each controller's best run:
+in the text (:func:`criteria`), computed on each controller's run that ``twmr robustness``
+marked ``is_best``: the run the tune's final pick chose (``[final_pick]``, read from
+final_pick.parquet) -- the page calls it the *chosen* run, so that it is not confused with the
+*best* run of the other sections (lowest tuning fitness) -- else the best run by Deb's rules on
+the nominal fitness (:func:`choice_text` says which, per experiment):
 
 - robust to uncertainty: AFSMC succeeds on at least 90 % of the perturbed robots, no disturbance;
 - robust to disturbances: with the disturbance, AFSMC succeeds on at least 90 % and on no more
@@ -26,23 +30,68 @@ import pandas as pd
 
 from twmr_core import RobotParams
 
-from ...robustness import OUT_FILE, SUCCESS_TOL, summarize
+from ...config import experiment_from_dict
+from ...robustness import OUT_FILE, SUCCESS_TOL, load_picks, summarize
 from ...storage import read_meta
+from ...study import final_pick
 from ...tables import scenario_label
 from ..figures.robustness import CONDITION_LABELS, boxes, success_bars
 from ..markdown import md_table, pct, short, with_scenario_labels
 
+TITLE = "Robustness"       # the section's heading (after its number)
 SUPPORT_SUCCESS = 0.90     # success rate that counts as robust [-]
 SUPPORT_DROP = 0.05        # largest drop of the success rate a disturbance may cause [-]
-CRITERIA = (
-    f"A claim is *supported* when the best AFSMC run succeeds (final e_pos below the success "
-    f"tolerance, no divergence) on at least {SUPPORT_SUCCESS:.0%} of the perturbed runs "
-    f"(robust to uncertainty); when, with the disturbance, it also succeeds on at least "
-    f"{SUPPORT_SUCCESS:.0%} and on no more than {SUPPORT_DROP * 100:.0f} points fewer than "
-    f"without it (robust to disturbances); and when, on the same (robot, scenario) pairs, its "
-    f"RMS e_pos is lower than SMC's in more than half of the pairs and its success rate is not "
-    f"lower (better than SMC)."
-)
+
+
+def criteria(word: str = "best") -> str:
+    """The fixed criteria of the claims, in words, for the AFSMC run called ``word`` run
+    ('best' or 'chosen', as :func:`choice_text` names it)."""
+    return (f"A claim is *supported* when the {word} AFSMC run succeeds (final e_pos below the "
+            f"success tolerance, no divergence) on at least {SUPPORT_SUCCESS:.0%} of the "
+            f"perturbed runs (robust to uncertainty); when, with the disturbance, it also "
+            f"succeeds on at least {SUPPORT_SUCCESS:.0%} and on no more than "
+            f"{SUPPORT_DROP * 100:.0f} points fewer than without it (robust to disturbances); "
+            f"and when, on the same (robot, scenario) pairs, its RMS e_pos is lower than SMC's "
+            f"in more than half of the pairs and its success rate is not lower (better than "
+            f"SMC).")
+
+
+def choice_text(folder: Path, cfg: dict, best: pd.DataFrame) -> tuple[str, str]:
+    """Which rule chose each controller's ``is_best`` run, in words.
+
+    Parameters
+    ----------
+    folder : the experiment's results folder (its final_pick.parquet, if any)
+    cfg : the experiment's config (the robustness table's metadata)
+    best : the robustness rows of the ``is_best`` runs
+
+    Returns
+    -------
+    (word, sentence) — 'chosen' when the final pick chose some controller's run, else
+    'best'; and a sentence naming the rule and the runs, per rule
+    """
+    picks = load_picks(folder)
+    exp = experiment_from_dict(cfg, str(folder / OUT_FILE)) if picks is not None else None
+    runs = best.drop_duplicates("controller")
+    by_pick = [final_pick.chosen_run(exp, picks, [r]) is not None for r in runs.run_id]
+    listed = runs.run_id.tolist()
+    picked = [t for t, b in zip(listed, by_pick, strict=True) if b]
+    deb = [t for t, b in zip(listed, by_pick, strict=True) if not b]
+    parts = []
+    if picked:
+        sel = exp.final_pick
+        parts.append(
+            f"each controller's *chosen* run ({', '.join(picked)}): the tune's final pick "
+            f"re-simulated each run's {sel.candidates} best candidates on {sel.draws} held-out "
+            f"perturbed plants and kept the most robust qualifying one (success on at least "
+            f"{pct(sel.min_success)} of them, then the lowest objective), and each "
+            f"controller's run by the same rule, so this is not necessarily the run of lowest "
+            f"tuning fitness that the other sections call the best run")
+    if deb:
+        parts.append(f"{'for the others' if picked else 'each controller'}'s best run "
+                     f"({', '.join(deb)}): the lowest nominal fitness (a feasible run first, "
+                     f"by Deb's rules, when the experiment has constraints)")
+    return ("chosen" if picked else "best"), "The figures and the table use " + "; ".join(parts)
 
 
 def find_tables(results_dir: str | Path) -> list[Path]:
@@ -166,6 +215,7 @@ def experiment_section(path: Path, out_dir: Path) -> str:
     fig_dir.mkdir(parents=True, exist_ok=True)
     tab_dir.mkdir(parents=True, exist_ok=True)
     best = tab[tab.is_best]
+    word, choice = choice_text(path.parent, cfg, best)
     summ = summarize(tab, best_only=True)
     all_rates = summarize(tab, best_only=False)[["controller", "saturation", "disturbed",
                                                  "success_rate"]]
@@ -201,9 +251,8 @@ def experiment_section(path: Path, out_dir: Path) -> str:
              f"{'; measurement noise std ' + str(noise) if any(noise) else ''}; for scale, "
              f"the saturated wheels give at most 2 τ_max / r = {2 * tau_max / r_nom:.0f} N and "
              f"2 L τ_max / r = {2 * l_nom * tau_max / r_nom:.0f} N m). "
-             f"{n_runs} tuned runs were evaluated; the figures and the table use each "
-             f"controller's best run (lowest nominal fitness). Success: final e_pos < {tol:g} m "
-             f"and no divergence. max |τ| is the *commanded* wheel torque.\n"]
+             f"{n_runs} tuned runs were evaluated. {choice}. Success: final e_pos < "
+             f"{tol:g} m and no divergence. max |τ| is the *commanded* wheel torque.\n"]
     md = summ.copy()
     md["condition"] = [CONDITION_LABELS[(s, d)]
                        for s, d in zip(md.saturation, md.disturbed, strict=True)]
@@ -224,7 +273,7 @@ def experiment_section(path: Path, out_dir: Path) -> str:
         (boxes(best, "rms_e_pos", "RMS e_pos [m]",
                 f"{exp_title}: RMS position error over {n_draws} perturbed robots x scenarios",
                 fig_dir / f"{stem}_rms_e_pos.png", titles=titles),
-         "RMS e_pos over the draws, per scenario and controller (best run), for the four "
+         f"RMS e_pos over the draws, per scenario and controller ({word} run), for the four "
          "conditions"),
         (boxes(best, "max_abs_tau", "max |τ| commanded [N m]",
                 f"{exp_title}: peak commanded wheel torque over the draws",
@@ -240,7 +289,7 @@ def experiment_section(path: Path, out_dir: Path) -> str:
     for p, cap in figs:
         rel = p.relative_to(out_dir).as_posix()
         lines.append(f"![{cap}]({rel})\n\n*{cap}*\n")
-    lines.append("**The thesis's claims against these measurements.** " + CRITERIA + "\n")
+    lines.append("**The thesis's claims against these measurements.** " + criteria(word) + "\n")
     lines.extend(f"- {s}" for s in claims(best, tau_max))
     return "\n".join(lines) + "\n"
 

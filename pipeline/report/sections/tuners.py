@@ -38,6 +38,8 @@ def winners(summary: pd.DataFrame) -> pd.DataFrame:
                      f"p_vs_{REFERENCE}": float(best[f"p_vs_{REFERENCE}"])})
     return pd.DataFrame(rows)
 
+TITLE = "Which tuner: the built-in algorithms on one fitness and budget"
+
 
 def section_tuners(doc: Document, path: Path):
     """Add the tuner comparison read from the tuners table at ``path``."""
@@ -48,7 +50,7 @@ def section_tuners(doc: Document, path: Path):
                              (meta.get("config") or {}).get("fitness", {}).get("metric", "itae"))
     seeds = sorted(table["seed"].unique())
     n_max = int(table["budget"].max())
-    doc.section("Which tuner: the built-in algorithms on one fitness and budget")
+    doc.section(TITLE)
     lines = [f"`twmr compare-tuners` on experiment {meta.get('experiment', '?')} "
              f"(config {meta.get('config_hash', '?')}): every algorithm of the registry on the "
              f"same fitness, {n_max} evaluations per run (the GA spends fewer: it does not "
