@@ -169,18 +169,32 @@ def test_identical_for_n_jobs_and_after_resume(tmp_path, multi):
 
 # -- the report section -------------------------------------------------------------------------
 
-def test_report_section_from_a_small_tune(tmp_path):
-    from pipeline.report.markdown import Document
-    from pipeline.report.sections.real_robot import has_results, section_real_robot
-
+@pytest.fixture(scope="module")
+def small_real_robot(tmp_path_factory):
+    """A tiny real_robot tune (kanayama and afsmc, NSGA-II, 6 x 2): (results root, result)."""
+    root = tmp_path_factory.mktemp("real_robot")
     d = {**_cfg(), "name": "real_robot", "controllers": ["kanayama", "afsmc"]}
     d["ga"] = {"algorithm": "nsga2", "population": 6, "generations": 2}
     d["fitness"]["objectives"] = ["rms_e_pos"]
-    res = _tune(tmp_path, d, "res", n_jobs=1)
-    assert has_results(tmp_path / "res")
-    (tmp_path / "rep" / "figures").mkdir(parents=True)
-    doc = Document(tmp_path / "rep")
-    section_real_robot(doc, tmp_path / "res")
+    return root / "res", _tune(root, d, "res", n_jobs=1)
+
+
+def _section(results, out):
+    from pipeline.report.markdown import Document
+    from pipeline.report.sections.real_robot import section_real_robot
+
+    (out / "figures").mkdir(parents=True)
+    doc = Document(out)
+    section_real_robot(doc, results)
+    return doc
+
+
+def test_report_section_from_a_small_tune(small_real_robot, tmp_path):
+    from pipeline.report.sections.real_robot import has_results
+
+    results, res = small_real_robot
+    assert has_results(results)
+    doc = _section(results, tmp_path / "rep")
     assert (tmp_path / "rep" / "figures" / "real_robot_tradeoff.png").stat().st_size > 0
     tv = doc.tables["real_robot_validation"]
     assert set(tv.controller) == {"kanayama", "afsmc"} and set(tv.set) == {"tuning",
@@ -190,6 +204,92 @@ def test_report_section_from_a_small_tune(tmp_path):
     assert (pts.kind == "population").sum() == 2 * 6 and (pts.kind == "thesis").sum() == 1
     assert "twmr robustness" in doc.text()  # no robustness table yet: it says how to make one
     assert len(res.tables["pareto"]) == 12
+    assert "no NSGA-II front" in doc.text()  # no real_robot_pareto: the caption says so
+
+
+def test_a_diverged_run_is_marked_counted_and_not_averaged(small_real_robot, tmp_path,
+                                                           monkeypatch):
+    """One validation scenario of the chosen AFSMC run and the thesis's AFSMC gains on one
+    nominal scenario made to diverge: the page says 'div.', the CSVs count and flag it, the
+    mean leaves it out, the thesis point is not feasible."""
+    from pipeline.report.sections import real_robot as rr
+    from twmr_core import THESIS_GAINS
+
+    results, _ = small_real_robot
+    state = {}
+    real_read, real_evaluate = rr.read_tables, rr.evaluate_batch
+
+    def read_tables(folder, names, **kw):
+        t = real_read(folder, names, **kw)
+        if "validation" in t:
+            v = t["validation"].copy()
+            i = v.index[v.controller == "afsmc"][0]
+            v.loc[i, ["diverged", "final_e_pos", "rms_e_pos", "n_samples"]] = [True, 2.0,
+                                                                               2.0, 1]
+            state["validation"], state["row"] = v, v.loc[i]
+            t["validation"] = v
+        return t
+
+    def evaluate_batch(c, genes, *args):
+        met = real_evaluate(c, genes, *args)
+        if c == "afsmc" and len(genes) == 1 and np.array_equal(genes[0],
+                                                                THESIS_GAINS["afsmc"]):
+            met[0, 0, rr._DIV] = 1.0
+        return met
+
+    monkeypatch.setattr(rr, "read_tables", read_tables)
+    monkeypatch.setattr(rr, "evaluate_batch", evaluate_batch)
+    doc = _section(results, tmp_path / "rep")
+    row, v = state["row"], state["validation"]
+    out = tmp_path / "rep" / "tables"
+
+    tv = pd.read_csv(out / "real_robot_validation.csv")
+    got = tv[(tv.controller == "afsmc") & (tv.set == "validation")].iloc[0]
+    measured = v[(v.run_id == row.run_id) & ~v.diverged.astype(bool)]
+    assert got.diverged == 1 and got.succeeded == int(measured.success.sum())
+    assert got[rr.MEAN_RMS] == pytest.approx(measured.rms_e_pos.mean(), rel=1e-12)
+    assert np.isnan(got[rr.WORST])  # not 2 m as if measured
+    assert (tv[tv.controller == "kanayama"].diverged == 0).all()
+    page = doc.text()
+    line = next(ln for ln in page.splitlines()
+                if ln.startswith(f"| afsmc | {row.run_id} | validation |"))
+    assert "| div. |" in line
+
+    per = pd.read_csv(out / "real_robot_validation_scenarios.csv")
+    assert per.columns.tolist() == ["scenario", "scenario_label",
+                                    "kanayama final e_pos [m]", "kanayama diverged",
+                                    "afsmc final e_pos [m]", "afsmc diverged"]
+    assert per.scenario.tolist() == list(dict.fromkeys(v.scenario))
+    assert per.scenario_label.tolist() == list(dict.fromkeys(v.scenario_label))
+    flagged = per[per["afsmc diverged"]]
+    assert flagged.scenario.tolist() == [row.scenario] and per["afsmc diverged"].sum() == 1
+    assert any(ln.startswith(f"| {row.scenario_label} |") and "| div. |" in ln
+               for ln in page.splitlines())
+
+    pts = pd.read_csv(out / "real_robot_tradeoff.csv")
+    th = pts[(pts.kind == "thesis") & (pts.controller == "afsmc")].iloc[0]
+    assert bool(th.diverged) and not bool(th.feasible) and np.isnan(th.rms_e_pos)
+    assert not pts[pts.kind == "population"].diverged.any()
+
+
+def test_the_contents_line_links_every_section_the_report_has(small_real_robot, tmp_path):
+    """The real-robot section (the only optional one here) is section 7, listed in the
+    contents line with an anchor that is its heading's; so is every other entry."""
+    import re
+
+    from pipeline.report import build_report
+    from pipeline.report.sections.overview import anchor
+
+    results, _ = small_real_robot
+    logged = []
+    text = (build_report(results, tmp_path / "report", log=logged.append)
+            / "README.md").read_text()
+    contents = next(ln for ln in text.splitlines() if ln.startswith("- contents: "))
+    links = re.findall(r"\[([^\]]+)\]\(#([^)]+)\)", contents)
+    headings = [ln[3:] for ln in text.splitlines() if ln.startswith("## ") and ln[3].isdigit()]
+    assert [a for _, a in links] == [anchor(h) for h in headings]
+    assert ("7 real robot", "7-tuning-for-the-real-robot") in links
+    assert not any("tuning for the real robot" in m for m in logged)  # it tunes nothing
 
 
 def test_verdict_names_the_most_successful_controller():
