@@ -83,10 +83,11 @@ def choice_text(folder: Path, cfg: dict, best: pd.DataFrame) -> tuple[str, str]:
         parts.append(
             f"each controller's *chosen* run ({', '.join(picked)}): the tune's final pick "
             f"re-simulated each run's {sel.candidates} best candidates on {sel.draws} held-out "
-            f"perturbed plants and kept the most robust qualifying one (success on at least "
-            f"{pct(sel.min_success)} of them, then the lowest objective), and each "
-            f"controller's run by the same rule, so this is not necessarily the run of lowest "
-            f"tuning fitness that the other sections call the best run")
+            f"perturbed plants and kept the qualifying one (success on at least "
+            f"{pct(sel.min_success)} of them) with the lowest objective, else the most "
+            f"successful, and each controller's run by the same rule, so this is not "
+            f"necessarily the run of lowest tuning fitness that the other sections call the "
+            f"best run")
     if deb:
         parts.append(f"{'for the others' if picked else 'each controller'}'s best run "
                      f"({', '.join(deb)}): the lowest nominal fitness (a feasible run first, "
