@@ -28,16 +28,20 @@ class BatchMetrics:
     values : ndarray, shape (n_individuals, n_scenarios, N_METRICS)
         what ``evaluate_batch`` returns (columns in ``METRIC_NAMES`` order)
     scenarios : sequence of str, optional — a name per scenario (default: '0', '1', ...)
+    labels : sequence of str, optional — a readable label per scenario ('line [2, 1, π/2]',
+        :attr:`twmr_core.Scenario.label`; default: the names)
 
     Attributes
     ----------
     values : the array, unchanged (float64; counts and the diverged flag as 0/1)
     scenarios : tuple of str
+    labels : tuple of str
     """
 
     names = METRIC_NAMES
 
-    def __init__(self, values: np.ndarray, scenarios: Sequence[str] | None = None):
+    def __init__(self, values: np.ndarray, scenarios: Sequence[str] | None = None,
+                 labels: Sequence[str] | None = None):
         values = np.asarray(values)
         if values.ndim != 3 or values.shape[2] != N_METRICS:
             raise ValueError(f"values must have shape (n, s, {N_METRICS}), got {values.shape}")
@@ -46,13 +50,18 @@ class BatchMetrics:
         self.scenarios = tuple(scenarios) if scenarios is not None else tuple(map(str, range(n_s)))
         if len(self.scenarios) != n_s:
             raise ValueError(f"{len(self.scenarios)} scenario names for {n_s} scenarios")
+        self.labels = tuple(labels) if labels is not None else self.scenarios
+        if len(self.labels) != n_s:
+            raise ValueError(f"{len(self.labels)} scenario labels for {n_s} scenarios")
 
     @classmethod
     def evaluate(cls, controller: str, gains, scenarios, **kwargs) -> BatchMetrics:
         """``evaluate_batch(controller, gains, scenarios, **kwargs)``, named (scenario names
-        from the Scenario objects when ``scenarios`` is a list of them)."""
-        names = [sc.name for sc in scenarios] if isinstance(scenarios, Sequence) else None
-        return cls(evaluate_batch(controller, gains, scenarios, **kwargs), names)
+        and labels from the Scenario objects when ``scenarios`` is a list of them)."""
+        names = labels = None
+        if isinstance(scenarios, Sequence):
+            names, labels = [sc.name for sc in scenarios], [sc.label for sc in scenarios]
+        return cls(evaluate_batch(controller, gains, scenarios, **kwargs), names, labels)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -67,11 +76,12 @@ class BatchMetrics:
         return self.values[:, :, self.names.index(name)].astype(COLUMNS[name].dtype)
 
     def to_pandas(self) -> pd.DataFrame:
-        """One row per (individual, scenario): columns individual, scenario, then the metrics
-        in ``METRIC_NAMES`` order with the dtypes of the metrics table."""
+        """One row per (individual, scenario): columns individual, scenario, scenario_label,
+        then the metrics in ``METRIC_NAMES`` order with the dtypes of the metrics table."""
         n, s = self.shape
         df = pd.DataFrame({"individual": np.repeat(np.arange(n), s),
-                           "scenario": np.tile(np.array(self.scenarios, dtype=object), n)})
+                           "scenario": np.tile(np.array(self.scenarios, dtype=object), n),
+                           "scenario_label": np.tile(np.array(self.labels, dtype=object), n)})
         for name in self.names:
             df[name] = self[name].reshape(-1)
         return df

@@ -206,18 +206,30 @@ def _tasks(exp, conds, genes, draws, seed, chunk):
 
 
 class _Progress:
-    """The study's progress on stderr: a tqdm bar over its tasks on a terminal; otherwise one
-    plain line per run when the last task of its controller is done (run_id, the run's nominal
-    fitness, the elapsed time). Disabled: silent."""
+    """The study's progress: a tqdm bar over its tasks on a terminal; otherwise plain lines as
+    the work goes, one each time another tenth of the tasks is done (done / total, elapsed),
+    and one per run when the last task of its controller is done (run_id, the run's nominal
+    fitness, the elapsed time then). Disabled: silent.
 
-    def __init__(self, keys: list[TaskKey], run_info: list, enabled: bool):
+    Parameters
+    ----------
+    keys : the :class:`TaskKey` of every task
+    run_info : [{'controller', 'run_id', 'run_fitness', ...}] — the runs of the study
+    enabled : bool
+    stream : file, optional — where to write (default: stderr)
+    """
+
+    def __init__(self, keys: list[TaskKey], run_info: list, enabled: bool, stream=None):
         from tqdm.auto import tqdm
 
+        self.stream = sys.stderr if stream is None else stream
         self.enabled, self.t0 = enabled, time.perf_counter()
         self.left = Counter(k.controller for k in keys)
+        self.total, self.n_done = len(keys), 0
+        self.step = max(1, math.ceil(self.total / 10))
         self.run_info = run_info
-        self.lines = enabled and not sys.stderr.isatty()
-        self.bar = tqdm(total=len(keys), desc="robustness", unit="task", file=sys.stderr,
+        self.lines = enabled and not self.stream.isatty()
+        self.bar = tqdm(total=len(keys), desc="robustness", unit="task", file=self.stream,
                         disable=None if enabled and not self.lines else True)
 
     def __enter__(self) -> _Progress:
@@ -226,17 +238,25 @@ class _Progress:
     def __exit__(self, *exc):
         self.bar.close()
 
+    def _print(self, text: str):
+        print(f"twmr robustness: {text}, {time.perf_counter() - self.t0:.1f} s",
+              file=self.stream, flush=True)
+
     def done(self, result):
         """Count one finished task (``(key, metrics)`` of :func:`_evaluate`); returns it."""
         key, _ = result
         ctrl = key.controller
         self.bar.update(1)
         self.left[ctrl] -= 1
-        if self.lines and self.left[ctrl] == 0:
+        self.n_done += 1
+        if not self.lines:
+            return result
+        if self.n_done % self.step == 0 or self.n_done == self.total:
+            self._print(f"{self.n_done}/{self.total} tasks done "
+                        f"({100 * self.n_done / self.total:.0f} %)")
+        if self.left[ctrl] == 0:
             for r in (r for r in self.run_info if r["controller"] == ctrl):
-                print(f"twmr robustness: {r['run_id']} done: run fitness "
-                      f"{r['run_fitness']:.6g}, {time.perf_counter() - self.t0:.1f} s",
-                      file=sys.stderr, flush=True)
+                self._print(f"{r['run_id']} done: run fitness {r['run_fitness']:.6g}")
         return result
 
 
@@ -258,7 +278,8 @@ def study(exp: Experiment, runs: pd.DataFrame, draws: int, seed: int, n_jobs: in
     only_best : bool — evaluate only each controller's chosen run (``is_best``: the tune's
         final pick, else the best by Deb's rules on the tuning fitness)
     chunk : int — draws per task
-    progress : bool — a progress bar on a terminal; else one line per finished run on stderr
+    progress : bool — a progress bar on a terminal; else plain lines on stderr (every tenth
+        of the tasks, then one per run; see :class:`_Progress`)
     picks : DataFrame, optional — the tune's final_pick table (:func:`load_picks`): its
         chosen runs are the ``is_best`` ones
 
@@ -290,7 +311,8 @@ def study(exp: Experiment, runs: pd.DataFrame, draws: int, seed: int, n_jobs: in
                              "is_best": j == best, "run_fitness": float(fit[j])})
     conds = conditions(exp)
     n_base = len(exp.scenarios)
-    names = [s.build().name for s in exp.scenarios]
+    built = [s.build() for s in exp.scenarios]
+    names, labels = [sc.name for sc in built], [sc.label for sc in built]
     draw_tab = pd.DataFrame([d.as_dict() for d in draw_plants(
         conds[False], np.random.default_rng(seed), draws)]).set_index("draw")
 
@@ -310,6 +332,7 @@ def study(exp: Experiment, runs: pd.DataFrame, draws: int, seed: int, n_jobs: in
         b = np.arange(n_scen) % n_base
         for i, ri in enumerate(info[ctrl]):
             df = pd.DataFrame(met[i], columns=list(METRIC_NAMES))
+            df.insert(0, "scenario_label", [labels[j] for j in b])
             df.insert(0, "scenario", [names[j] for j in b])
             df.insert(0, "scenario_index", b)
             df.insert(0, "draw", k)

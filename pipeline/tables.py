@@ -11,9 +11,7 @@ reader agree on it. :func:`pipeline.storage.write_table` stores each column's en
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-from fractions import Fraction
 
 import numpy as np
 import pandas as pd
@@ -21,29 +19,14 @@ import pyarrow.parquet as pq
 
 from twmr_core import COLUMN_UNITS, LOG_COLUMNS, PUBLIC_COLUMNS
 from twmr_core.metrics import METRIC_NAMES, METRIC_UNITS
+# the readable scenario label has one definition, twmr_core's (re-exported for the pipeline)
+from twmr_core.scenario import angle_label as angle_label
+from twmr_core.scenario import scenario_label as scenario_label
 
 
 def run_id(controller: str, seed: int) -> str:
     """The id of the run of ``controller`` with ``seed``, e.g. 'afsmc-s3' (every table's key)."""
     return f"{controller}-s{seed}"
-
-
-def angle_label(theta: float) -> str:
-    """An angle [rad] as a readable multiple of π when it is one (to 1e-6 rad, denominators up
-    to 12: 'π/2', '-3π/4', '0'), else to 4 significant digits."""
-    frac = Fraction(theta / math.pi).limit_denominator(12)
-    if abs(float(frac) * math.pi - theta) > 1e-6:
-        return f"{theta:.4g}"
-    if frac == 0:
-        return "0"
-    num = {1: "", -1: "-"}.get(frac.numerator, str(frac.numerator))
-    return f"{num}π" + (f"/{frac.denominator}" if frac.denominator != 1 else "")
-
-
-def scenario_label(trajectory: str, q0) -> str:
-    """A scenario's readable label, e.g. 'line [2, 1, π/2]' (the ``scenario`` key of the tables
-    writes the angle as a decimal, 'line [2, 1, 1.571]')."""
-    return f"{trajectory} [{q0[0]:g}, {q0[1]:g}, {angle_label(float(q0[2]))}]"
 
 
 # Every gene column any controller can have, in one fixed order, so that the tables have the same
@@ -117,8 +100,8 @@ def experiment_tables(nsga2: bool, objectives, validation: bool,
 # scale [-]) and the metrics of one run on one scenario of one draw under one condition.
 DRAW_FIELDS = ("m", "I", "d", "r", "L", "disturbance_scale")
 ROBUSTNESS_COLUMNS = (("controller", "run_id", "seed", "is_best", "run_fitness", "saturation",
-                       "disturbed", "draw", "scenario_index", "scenario") + DRAW_FIELDS
-                      + METRIC_NAMES + ("success",))
+                       "disturbed", "draw", "scenario_index", "scenario", "scenario_label")
+                      + DRAW_FIELDS + METRIC_NAMES + ("success",))
 
 
 # --------------------------------------------------------------------------------------------

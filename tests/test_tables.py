@@ -105,6 +105,17 @@ def test_scenario_label_matches_the_scenario_key_but_the_angle():
     sc = Scenario("line", (2.0, 1.0, math.pi / 2))
     assert sc.name == "line [2, 1, 1.571]"
     assert scenario_label("line", sc.q0) == "line [2, 1, π/2]"
+    assert sc.label == "line [2, 1, π/2]"
+    assert Scenario("eight", (1.0, 2.0, -3 * math.pi / 4)).label == "eight [1, 2, -3π/4]"
+
+
+def test_batch_metrics_labels_each_scenario_readably():
+    scs = [Scenario("line", (2.0, 1.0, math.pi / 2), T=0.1), Scenario("line", T=0.1)]
+    df = BatchMetrics.evaluate("afsmc", np.array([THESIS_GAINS["afsmc"]]), scs).to_pandas()
+    assert df["scenario"].tolist() == ["line [2, 1, 1.571]", "line [0, 0, 0]"]
+    assert df["scenario_label"].tolist() == ["line [2, 1, π/2]", "line [0, 0, 0]"]
+    with pytest.raises(ValueError, match="labels"):
+        BatchMetrics(np.zeros((1, 2, len(METRIC_NAMES))), ["a", "b"], ["a"])
 
 
 def test_batch_metrics_names_the_bare_array():
@@ -118,8 +129,9 @@ def test_batch_metrics_names_the_bare_array():
     assert bm["diverged"].dtype == bool and bm["n_samples"].dtype == np.int64
     assert bm["n_samples"].tolist() == [[201, 301], [201, 301]]
     df = bm.to_pandas()
-    assert list(df.columns) == ["individual", "scenario", *METRIC_NAMES]
+    assert list(df.columns) == ["individual", "scenario", "scenario_label", *METRIC_NAMES]
     row = df[(df.individual == 1) & (df.scenario == scs[1].name)].iloc[0]
+    assert row["scenario_label"] == "eight [1, 2, 1]"
     assert row["itae"] == raw[1, 1, METRIC_NAMES.index("itae")]
     with pytest.raises(KeyError, match="rms_e_pos"):
         bm["rms"]

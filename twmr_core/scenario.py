@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from fractions import Fraction
 
 import numpy as np
 
@@ -11,6 +12,30 @@ from .params import RobotParams
 from .references import Path, get_path
 
 MAX_STEPS = 20_000_000  # a logged run of this many samples takes about 7 GB
+
+
+def angle_label(theta: float) -> str:
+    """An angle [rad] as a readable multiple of π when it is one (to 1e-6 rad, denominators up
+    to 12: 'π/2', '-3π/4', '0'), else to 4 significant digits."""
+    frac = Fraction(theta / math.pi).limit_denominator(12)
+    if abs(float(frac) * math.pi - theta) > 1e-6:
+        return f"{theta:.4g}"
+    if frac == 0:
+        return "0"
+    num = {1: "", -1: "-"}.get(frac.numerator, str(frac.numerator))
+    return f"{num}π" + (f"/{frac.denominator}" if frac.denominator != 1 else "")
+
+
+def scenario_label(trajectory: str, q0) -> str:
+    """A scenario's readable label, e.g. 'line [2, 1, π/2]' (its ``name``, the ``scenario`` key
+    of the tables, writes the angle as a decimal, 'line [2, 1, 1.571]').
+
+    Parameters
+    ----------
+    trajectory : str — the reference's name
+    q0 : (x [m], y [m], theta [rad]) — the start pose
+    """
+    return f"{trajectory} [{q0[0]:g}, {q0[1]:g}, {angle_label(float(q0[2]))}]"
 
 
 @dataclass(frozen=True)
@@ -27,7 +52,8 @@ class Scenario:
         t = j dt / 2, j = 0 .. 2n (see :mod:`twmr_core.disturbances`)
     noise : ndarray, shape (n + 1, 5), optional — additive noise on the measured
         (x, y, theta, v, omega) at each sample
-    name : str — a label for tables
+    name : str — a label for tables (default '<trajectory> [x0, y0, theta0]', theta0 to 4
+        digits: the ``scenario`` key of the tables); :attr:`label` is the readable one
     """
 
     trajectory: str | Path = "eight"
@@ -66,9 +92,19 @@ class Scenario:
                 raise ValueError(f"noise must have shape ({n + 1}, 5), got {z.shape}")
             object.__setattr__(self, "noise", z)
         if not self.name:
-            traj = self.trajectory if isinstance(self.trajectory, str) else self.trajectory.name
             object.__setattr__(self, "name",
-                               f"{traj} [{q0[0]:g}, {q0[1]:g}, {q0[2]:.4g}]")
+                               f"{self.trajectory_name} [{q0[0]:g}, {q0[1]:g}, {q0[2]:.4g}]")
+
+    @property
+    def trajectory_name(self) -> str:
+        """The reference's name: ``trajectory`` itself, or a user :class:`Path`'s name."""
+        return self.trajectory if isinstance(self.trajectory, str) else self.trajectory.name
+
+    @property
+    def label(self) -> str:
+        """The readable label, θ0 as a multiple of π when it is one: 'line [2, 1, π/2]'
+        (:func:`scenario_label`; the ``scenario_label`` column of the tables)."""
+        return scenario_label(self.trajectory_name, self.q0)
 
     @property
     def n(self) -> int:
@@ -83,9 +119,9 @@ class Scenario:
         return self.path.sample(np.arange(self.n + 1) * self.dt)
 
     def describe(self) -> dict:
-        traj = self.trajectory if isinstance(self.trajectory, str) else self.trajectory.name
-        return {"name": self.name, "trajectory": traj, "q0": list(self.q0), "T": self.T,
-                "dt": self.dt, "plant": None if self.plant is None else self.plant.as_dict(),
+        return {"name": self.name, "trajectory": self.trajectory_name, "q0": list(self.q0),
+                "T": self.T, "dt": self.dt,
+                "plant": None if self.plant is None else self.plant.as_dict(),
                 "disturbance": self.disturbance is not None, "noise": self.noise is not None}
 
 
