@@ -60,11 +60,15 @@ POP_TWO_PROCESSES = "fast, 2 processes, rows split (BatchEvaluator)"
 TWO_CORE_SPLITS = (POP_TWO_THREADS, POP_TWO_PROCESSES)
 
 
+DEFAULT_CONFIG = "experiments/thesis.toml"  # relative to the working directory
+
+
 def add_arguments(p):
     p.add_argument("--out", default="results/bench", help="output folder (default: %(default)s)")
-    p.add_argument("--config", default="experiments/thesis.toml",
-                   help="experiment for the GA rows; the built-in defaults if the file is "
-                        "missing (default: %(default)s)")
+    p.add_argument("--config", default=None,
+                   help=f"experiment for the GA rows (default: {DEFAULT_CONFIG}, or the "
+                        "built-in defaults where that file is missing); a file given here "
+                        "must exist")
     p.add_argument("--repeats", type=int, default=5, help="repeats per timing (default: 5)")
     p.add_argument("--quick", action="store_true",
                    help="small sizes and no `make tune` row: a smoke test, not the targets")
@@ -144,10 +148,22 @@ class _Table:
         return "\n".join(lines)
 
 
-def _experiment(path: str):
+def _experiment(path: str | None):
+    """The experiment of the GA rows: the file ``path`` (given with --config); without it
+    :data:`DEFAULT_CONFIG`, or the built-in defaults where that file is missing (outside the
+    repository).
+
+    Raises
+    ------
+    ConfigError — ``path`` is missing or invalid (the message names it)
+    """
     from pipeline.config import experiment_from_dict, load_experiment
 
-    return load_experiment(path) if Path(path).exists() else experiment_from_dict({})
+    if path is not None:
+        return load_experiment(path)
+    if Path(DEFAULT_CONFIG).exists():
+        return load_experiment(DEFAULT_CONFIG)
+    return experiment_from_dict({})
 
 
 def _population(controller: str, n: int, seed: int = 0) -> np.ndarray:
@@ -521,7 +537,7 @@ def run(args) -> int:
     nominal, options = exp.nominal, exp.options
     packed = pack_scenarios(fitness_scenarios(exp), nominal)
     if not fast.supports(packed.plants, packed.noises, options.membership):
-        raise UserError(f"{args.config}: the fast kernel does not cover this experiment (DC "
+        raise UserError(f"{exp.source}: the fast kernel does not cover this experiment (DC "
                         "motor or measurement noise); the benchmark measures it")
     thesis = pack_scenarios(THESIS_SCENARIOS, nominal)
     tab = _Table()

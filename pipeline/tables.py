@@ -19,8 +19,7 @@ import pyarrow.parquet as pq
 
 from twmr_core import COLUMN_UNITS, LOG_COLUMNS, PUBLIC_COLUMNS
 from twmr_core.metrics import METRIC_NAMES, METRIC_UNITS
-# the readable scenario label has one definition, twmr_core's (re-exported for the pipeline)
-from twmr_core.scenario import angle_label as angle_label
+from twmr_core.scenario import angle_label as angle_label  # one definition, re-exported
 from twmr_core.scenario import scenario_label as scenario_label
 
 

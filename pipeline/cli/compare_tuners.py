@@ -97,15 +97,15 @@ def run(args) -> int:
     from ..compare_tuners import compare_tuners, summary, with_budget
     from ..config import load_experiment
     from ..study.algorithms.driver import budget
+    from .overrides import with_flags
 
     exp = load_experiment(args.config)
-    overrides = {}
+    flags = {}
     if args.seeds is not None:
-        overrides["seeds"] = parse_seeds(args.seeds)
+        flags["--seeds"] = ("seeds", parse_seeds(args.seeds))
     if args.controllers is not None:
-        overrides["controllers"] = args.controllers
-    if overrides:
-        exp = exp.with_overrides(**overrides)
+        flags["--controllers"] = ("controllers", args.controllers)
+    exp = with_flags(exp, flags)
     exp = with_budget(exp, args.budget)
     table = compare_tuners(exp, args.out, algorithms=args.algorithms, n_jobs=args.n_jobs,
                            backend=args.backend, scheduler=args.scheduler)

@@ -90,17 +90,17 @@ def add_arguments(p):
 def run(args) -> int:
     from ..config import load_experiment
     from ..tune import summary, tables_line, tune_experiment
+    from .overrides import with_flags
 
     exp = load_experiment(args.config)
-    overrides = {}
+    flags = {}
     if args.seeds is not None:
-        overrides["seeds"] = args.seeds
+        flags["--seeds"] = ("seeds", args.seeds)
     if args.controllers is not None:
-        overrides["controllers"] = args.controllers
+        flags["--controllers"] = ("controllers", args.controllers)
     if args.algorithm is not None:
-        overrides["ga"] = {**exp.to_dict()["ga"], "algorithm": args.algorithm}
-    if overrides:
-        exp = exp.with_overrides(**overrides)
+        flags["--algorithm"] = ("ga", {**exp.to_dict()["ga"], "algorithm": args.algorithm})
+    exp = with_flags(exp, flags)
     try:
         result = tune_experiment(exp, args.out, n_jobs=args.n_jobs, backend=args.backend,
                                  scheduler=args.scheduler, resume=args.resume,
