@@ -22,6 +22,7 @@ from ..config import load_experiment
 from ..errors import UserError
 from ..tables import scenario_label
 from ..tune import summary, tune_experiment
+from .columns import write_dictionary
 from .markdown import Document
 from .results import (
     ResultSet,
@@ -282,6 +283,7 @@ def _write(results: Path, out: Path, log, main: str | None):
         section_real_robot(doc, results)
     (out / "README.md").write_text(doc.text(), encoding="utf-8")
     (out / "headline.md").write_text(headline_md(doc), encoding="utf-8")
+    write_dictionary(out / "tables")  # tables/COLUMNS.csv and README.md: every CSV's columns
     n_csv = len(list((out / "tables").glob("*.csv")))
     n_png = len(list((out / "figures").glob("*.png")))
     log(f"report: {n_csv} tables (CSV), {n_png} figures (PNG)")

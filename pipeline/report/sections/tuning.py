@@ -63,7 +63,8 @@ def section_controllers(doc: Document, experiments: list[ResultSet], runs: pd.Da
         rows.append({"controller": label, "seeds": len(f), "median": float(np.median(f)),
                      "q25": float(q25), "q75": float(q75), "IQR": float(q75 - q25),
                      "best": float(f.min()), "worst": float(f.max()),
-                     "thesis gains": tf, "thesis / median": tf / float(np.median(f)),
+                     "thesis gains": tf, "thesis gains diverged": bool(tdiv),
+                     "thesis / median": tf / float(np.median(f)),
                      "evaluations per run": float(sub["n_evaluations"].median())
                      if "n_evaluations" in sub else np.nan,
                      "wall per run [s]": float(sub["wall_s"].median())
@@ -85,7 +86,7 @@ def section_controllers(doc: Document, experiments: list[ResultSet], runs: pd.Da
           "range over seeds; 'thesis gains' is the same fitness of the Table 5.1/5.2 gains. "
           f"A diverged scenario adds the penalty {pen:g}; '≥ penalty' marks a fitness that "
           f"holds it (a run behind it diverged, by the tables' diverged flags).")
-    md = df.drop(columns=["gene names"])
+    md = df.drop(columns=["gene names", "thesis gains diverged"])  # the page: '≥ penalty'
     for c in flags.columns:
         md[c] = [fmt_fitness(v, d) for v, d in zip(df[c], flags[c], strict=True)]
     doc.table("controllers", df, md, formats={"seeds": str, "thesis / median": na_missing})
