@@ -58,7 +58,7 @@ def add_arguments(p):
                    help="when another twmr process is writing the results folder, wait for it "
                         "to end (default: fail at once, naming it)")
     p.add_argument("--no-progress", action="store_true",
-                   help="no progress bar, and no line per finished run")
+                   help="no progress bar, and no plain progress lines")
     p.add_argument("--out", default=None, metavar="FILE",
                    help="output Parquet (default: <results>/robustness.parquet)")
 
