@@ -290,6 +290,10 @@ def test_the_contents_line_links_every_section_the_report_has(small_real_robot, 
     assert [a for _, a in links] == [anchor(h) for h in headings]
     assert ("7 real robot", "7-tuning-for-the-real-robot") in links
     assert not any("tuning for the real robot" in m for m in logged)  # it tunes nothing
+    # the data dictionary describes every column of the real-robot CSVs too
+    cols = pd.read_csv(tmp_path / "report" / "tables" / "COLUMNS.csv")
+    real = cols[cols.table.str.startswith("real_robot")]
+    assert len(real) > 20 and real["description"].notna().all(), real[real.description.isna()]
 
 
 def test_verdict_names_the_most_successful_controller():

@@ -145,8 +145,12 @@ _BY_TABLE = {
         "set": ("", "'tuning' (the fitness scenarios) or 'validation' (held out)"),
         "scenarios": ("-", "scenarios in the set"),
         "succeeded": ("-", f"scenarios with {_SUCCESS}diverged"),
-        "mean RMS e_pos [m]": ("m", "mean of rms_e_pos over the set's scenarios"),
-        "worst final e_pos [m]": ("m", "largest final_e_pos over the set's scenarios"),
+        "mean RMS e_pos over the scenarios not diverged [m]": (
+            "m", "mean of rms_e_pos over the set's scenarios that did not diverge",
+            "every scenario of the set diverged"),
+        "worst final e_pos [m]": ("m", "largest final_e_pos over the set's scenarios",
+                                  "a scenario of the set diverged (no final error to rank)"),
+        "diverged": ("-", "scenarios of the set that diverged"),
         "median peak |τ| commanded [N m]": ("N m", "median of max_abs_tau over the set's "
                                                    "scenarios"),
     },
@@ -201,8 +205,14 @@ def entry(table: str, column: str) -> Entry:
     own = _BY_TABLE.get(kind, {})
     if column in own:
         return Entry(*own[column])
-    if kind == "real_robot_validation_scenarios" and column in CONTROLLERS:
-        return Entry("m", f"final_e_pos of {column}'s chosen gains on the validation scenario")
+    if kind == "real_robot_validation_scenarios":
+        ctrl, _, what = column.partition(" ")
+        if ctrl in CONTROLLERS and what == "final e_pos [m]":
+            return Entry("m", f"final_e_pos of {ctrl}'s chosen gains on the validation "
+                              "scenario", "the run diverged (see the diverged column)")
+        if ctrl in CONTROLLERS and what == "diverged":
+            return Entry("", f"True if {ctrl}'s chosen gains diverged on the validation "
+                             "scenario")
     if kind == "tracking" and column.endswith("_gains_here"):
         name = column.removesuffix("_gains_here")
         return Entry("see unit", f"the best gains of experiment {name} (the same fitness tuned "
