@@ -80,14 +80,17 @@ def boxes(best: pd.DataFrame, column: str, ylabel: str, title: str, path: Path,
         ax.set_yscale("log")
         if ymax is not None:
             ax.set_ylim(top=ymax)
+            # above the axis top, on a box, where no box, whisker or outlier can be
             for x, k in above:
                 ax.annotate(f"{k} ↑", (x, 1), xycoords=("data", "axes fraction"),
-                            xytext=(0, -9), textcoords="offset points", ha="center",
-                            fontsize=6.5, color="black")
+                            xytext=(0, 2), textcoords="offset points", ha="center",
+                            va="bottom", fontsize=6.5, color="black", annotation_clip=False,
+                            bbox={"fc": "white", "ec": "grey", "lw": 0.5, "pad": 1.0})
         ax.set_xticks([5 * i + 1.5 for i in range(len(ctrls))])
         ax.set_xlim(-1, 5 * len(ctrls) - 1)
         ax.set_xticklabels(ctrls)
-        ax.set_title((titles or {}).get(name, name), fontsize=10)
+        # the title clears the counts above the axis top
+        ax.set_title((titles or {}).get(name, name), fontsize=10, pad=14 if above else 6)
         ax.grid(alpha=0.3, axis="y")
         for x, k in notes:
             ax.annotate(f"{k}\ndiv.", (x, 0), xycoords=("data", "axes fraction"),

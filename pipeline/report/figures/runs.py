@@ -2,7 +2,8 @@
 consequents, and the membership functions of Table 4.1.
 
 A time-series frame has the columns of ``twmr_core.SimResult.to_pandas()`` (t [s], x [m], ...).
-A *set* of runs is a dict ``{label: frame}``; each label keeps one colour across every figure.
+A *set* of runs is a dict ``{label: frame}``; each label keeps one colour across every figure
+when the caller passes one map ``col`` = :func:`.style.colours` of all labels to each.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import pandas as pd
 
 from twmr_core.controllers import triangle
 
-from .style import REF_STYLE, colours, new_figure, save, subplots
+from .style import REF_STYLE, bottom_legend, colours, fitting_legend, new_figure, save, subplots
 
 _RULES = ("NB", "NM", "NS", "ZE", "PS", "PM", "PB")
 # negative rules cool, ZE dark grey, positive warm, each a distinct hue (neighbours of one
@@ -23,10 +24,15 @@ _RULES = ("NB", "NM", "NS", "ZE", "PS", "PM", "PB")
 # solid, medium dashed, small dotted
 _RULE_COLOURS = ("#08306b", "#1f78b4", "#17becf", "#4d4d4d", "#ff7f0e", "#d62728", "#9467bd")
 _RULE_STYLES = ("-", (0, (5, 2)), ":", "-", ":", (0, (5, 2)), "-")
+_SYMBOLS = {"omega": "ω", "omega_c": "ω_c"}  # a column's symbol on the page
+OFF_SCALE_TITLE = ("off scale (▲ above / ▼ below the axis), marked at the axis edge in the "
+                   "run's colour:")
+NOTHING_OFF_SCALE = "no value off scale"
 
 
 def xy_paths(scen_runs: Mapping[str, Mapping[str, pd.DataFrame]], path: Path,
-             title: str = "Robot path against the reference") -> Path:
+             title: str = "Robot path against the reference",
+             col: Mapping[str, str] | None = None) -> Path:
     """The XY path of every run against the reference, one panel per scenario (Figs 5.5, 5.9,
     5.14).
 
@@ -35,14 +41,16 @@ def xy_paths(scen_runs: Mapping[str, Mapping[str, pd.DataFrame]], path: Path,
     scen_runs : {panel title (the scenario): {label: frame}}
     path : output PNG
     title : the figure's title (the start markers' key is appended)
+    col : {label: colour} of every label (default: :func:`.style.colours` of the labels in
+        the order they first appear)
     """
     names = list(scen_runs)
+    col = col or colours(list(dict.fromkeys(lab for runs in scen_runs.values() for lab in runs)))
     ncol = 2 if len(names) > 1 else 1
     nrow = int(np.ceil(len(names) / ncol))
     fig, axes = subplots(nrow, ncol, figsize=(5.2 * ncol, 4.4 * nrow), squeeze=False)
     for ax, name in zip(axes.flat, names, strict=False):
         runs = scen_runs[name]
-        col = colours(list(runs))
         first = next(iter(runs.values()))
         for lab, df in runs.items():
             ax.plot(df["x"], df["y"], color=col[lab], lw=1.4, label=lab, zorder=2)
@@ -61,24 +69,27 @@ def xy_paths(scen_runs: Mapping[str, Mapping[str, pd.DataFrame]], path: Path,
     for ax in axes.flat[len(names):]:
         ax.set_visible(False)
     fig.suptitle(f"{title} (●: start of the robot, □: start of the reference)", fontsize=10)
-    _figure_legend(fig, axes.flat[0], 0.06 / nrow)
+    _figure_legend(fig, axes.flat[:len(names)])
     return save(fig, path)
 
 
-def _figure_legend(fig, ax, bottom: float):
-    """One legend under all panels (from ``ax``'s labelled lines), so that it hides no data."""
-    handles, labels = ax.get_legend_handles_labels()
-    fig.tight_layout(rect=(0, bottom, 1, 1))
-    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 4), fontsize=8,
-               frameon=False)
+def _figure_legend(fig, axes):
+    """One legend under all panels, of every labelled line of ``axes`` (a label once), so that
+    it hides no data."""
+    entries = {}
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            entries.setdefault(lab, h)
+    bottom_legend(fig, list(entries.values()), list(entries), 4)
 
 
 def errors(runs: Mapping[str, pd.DataFrame], title: str, path: Path,
-           zoom: float | None = 1.0) -> Path:
+           zoom: float | None = 1.0, col: Mapping[str, str] | None = None) -> Path:
     """e_x, e_y, e_theta and e_pos against time (Figs 5.3, 5.10, 5.15) over the full horizon,
-    plus e_pos over the first ``zoom`` seconds and e_pos on a log scale (the residual error)."""
+    plus e_pos over the first ``zoom`` seconds and e_pos on a log scale (the residual error).
+    ``col``: {label: colour} (default: :func:`.style.colours` of the runs' labels)."""
     fig, axes = subplots(2, 3, figsize=(13, 6.4))
-    col = colours(list(runs))
+    col = col or colours(list(runs))
     spec = (("e_x", "e_x [m]"), ("e_y", "e_y [m]"), ("e_theta", "e_θ [rad]"),
             ("e_pos", "e_pos [m]"))
     for ax, (c, lab) in zip(axes.flat, spec, strict=False):
@@ -107,35 +118,67 @@ def errors(runs: Mapping[str, pd.DataFrame], title: str, path: Path,
     for ax in axes[0]:
         ax.set_xlabel("t [s]")
     fig.suptitle(title, fontsize=10)
-    _figure_legend(fig, axes[0, 0], 0.05)
+    _figure_legend(fig, [axes[0, 0]])
     return save(fig, path)
 
 
-def _off_scale(ax, note_ax, runs: Mapping[str, pd.DataFrame], cols: Sequence[str], col: dict,
-               unit: str) -> None:
-    """Mark every value of ``cols`` that lies beyond ``ax``'s y-limits: a triangle at the axis
-    edge at the time of the run's extreme, and the extreme's value, in the run's colour, on
-    ``note_ax`` (an empty axes under ``ax``), so that the notes hide no data."""
-    lo, hi = ax.get_ylim()
-    notes = []
+def off_scale(runs: Mapping[str, pd.DataFrame], cols: Sequence[str], lo: float,
+              hi: float) -> list[tuple[str, str, str, float, float]]:
+    """Each run's extreme of each of ``cols`` that lies beyond [lo, hi].
+
+    Returns
+    -------
+    list of (run label, column, 'min' or 'max', value, t [s]), in the order of the runs and of
+    ``cols``, the minimum first
+    """
+    out = []
     for name, df in runs.items():
+        t = df["t"].to_numpy()
         for c in cols:
-            v, t = df[c].to_numpy(), df["t"].to_numpy()
-            for k, edge, mark, word in ((int(np.nanargmin(v)), lo, "v", "min"),
-                                        (int(np.nanargmax(v)), hi, "^", "max")):
-                if (v[k] < lo) if word == "min" else (v[k] > hi):
-                    ax.plot(t[k], edge, mark, color=col[name], ms=7, mec="black", mew=0.6,
-                            clip_on=False, zorder=6)
-                    notes.append((col[name], f"{'▼' if word == 'min' else '▲'} {c} {word} "
-                                             f"{v[k]:.4g} {unit}, t = {t[k]:.3g} s"))
+            v = df[c].to_numpy()
+            k_lo, k_hi = int(np.nanargmin(v)), int(np.nanargmax(v))
+            if v[k_lo] < lo:
+                out.append((name, c, "min", float(v[k_lo]), float(t[k_lo])))
+            if v[k_hi] > hi:
+                out.append((name, c, "max", float(v[k_hi]), float(t[k_hi])))
+    return out
+
+
+def _mark_off_scale(ax, found: list, col: Mapping[str, str], unit: str) -> list[tuple]:
+    """Mark each value of ``found`` (:func:`off_scale` of ``ax``'s y-limits) by a triangle
+    at ``ax``'s edge at the time of the extreme, in the run's colour (▲ above the top, ▼ below
+    the bottom); returns the key's entries: (handle, text) with the value."""
+    from matplotlib.lines import Line2D
+
+    lo, hi = ax.get_ylim()
+    entries = []
+    for name, c, word, v, t in found:
+        mark, edge = ("v", lo) if word == "min" else ("^", hi)
+        ax.plot(t, edge, mark, color=col[name], ms=7, mec="black", mew=0.6, clip_on=False,
+                zorder=6)
+        entries.append((Line2D([], [], ls="", marker=mark, color=col[name], mec="black",
+                               mew=0.5, ms=5),
+                        f"{_SYMBOLS.get(c, c)} {word} {v:.4g} {unit}, t = {t:.3g} s"))
+    return entries
+
+
+def _off_scale_key(note_ax, entries: list, ncol: int = 4):
+    """The values of ``entries`` (:func:`_mark_off_scale`) as a key on ``note_ax`` (an empty
+    axes under the speed panels, so that the key hides no data), its text in the run's
+    colour; a legend lays the columns out, so that no two entries overlap."""
     note_ax.set_axis_off()
-    head = ("off scale above (▲ / ▼ at the axis edge, in the run's colour):" if notes
-            else "no value off scale above")
-    note_ax.text(0.0, 1.0, head, fontsize=7, va="top", transform=note_ax.transAxes)
-    per_col = 6
-    for i, (c, text) in enumerate(notes):
-        note_ax.text(0.52 * (i // per_col), 0.84 - 0.14 * (i % per_col), text, color=c,
-                     fontsize=6.5, va="top", transform=note_ax.transAxes)
+    if not entries:
+        note_ax.text(0.0, 1.0, NOTHING_OFF_SCALE, fontsize=7, va="top",
+                     transform=note_ax.transAxes)
+        return None
+    handles, texts = zip(*entries, strict=True)
+    leg = fitting_legend(note_ax, handles, texts, ncol, fontsize=6.5, loc="upper left",
+                         bbox_to_anchor=(0.0, 1.0), borderaxespad=0.0, handletextpad=0.3,
+                         columnspacing=1.2, title=OFF_SCALE_TITLE, title_fontsize=7,
+                         alignment="left")
+    for h, text in zip(handles, leg.get_texts(), strict=True):
+        text.set_color(h.get_color())
+    return leg
 
 
 def _torque_axis(ax, tau_max: float) -> None:
@@ -155,7 +198,7 @@ def _torque_axis(ax, tau_max: float) -> None:
 
 
 def velocities_torques(runs: Mapping[str, pd.DataFrame], title: str, path: Path,
-                       tau_max: float) -> Path:
+                       tau_max: float, col: Mapping[str, str] | None = None) -> Path:
     """v and omega with their commands, and both wheel torques, commanded and applied, with
     the ±tau_max band.
 
@@ -163,19 +206,27 @@ def velocities_torques(runs: Mapping[str, pd.DataFrame], title: str, path: Path,
     transient (often thousands of N m) and the band stay readable; the commanded torque
     (dotted) shows what a torque limit cuts off the applied one (solid). The speed axes span
     the 0.5-99.5 % range of the measured speeds and the reference; every value beyond them is
-    marked at the axis edge and listed with its value (see :func:`_off_scale`).
+    marked at the axis edge and listed with its value under the speed panels (see
+    :func:`off_scale`). ``col``: {label: colour} (default: :func:`.style.colours` of the runs'
+    labels).
     """
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
-    fig = new_figure((10, 8.6))
-    grid = fig.add_gridspec(3, 2, height_ratios=(3.0, 1.0, 3.0))
+    col = col or colours(list(runs))
+    speeds = ((("v", "v_c", "v_ref"), "m/s"), (("omega", "omega_c", "omega_ref"), "rad/s"))
+    limits = [_speed_limits(runs, cols) for cols, _ in speeds]
+    found = [off_scale(runs, cols[:2], *lim) for (cols, _), lim in zip(speeds, limits,
+                                                                        strict=True)]
+    # the key's height: a title line and a row per four entries [inch]
+    note_h = 0.25 + 0.13 * int(np.ceil(sum(map(len, found)) / 4))
+    fig = new_figure((10, 8.2 + note_h))
+    grid = fig.add_gridspec(3, 2, height_ratios=(3.0, note_h, 3.0))
     top = fig.add_subplot(grid[0, 0])
     axes = np.array([[top, fig.add_subplot(grid[0, 1], sharex=top)],
                      [fig.add_subplot(grid[2, 0], sharex=top),
                       fig.add_subplot(grid[2, 1], sharex=top)]])
-    notes = (fig.add_subplot(grid[1, 0]), fig.add_subplot(grid[1, 1]))
-    col = colours(list(runs))
+    note_ax = fig.add_subplot(grid[1, :])
     for name, df in runs.items():
         c = col[name]
         axes[0, 0].plot(df["t"], df["v"], color=c, lw=1.3)
@@ -202,30 +253,34 @@ def velocities_torques(runs: Mapping[str, pd.DataFrame], title: str, path: Path,
         ax.set_xlabel("t [s]")
     for ax in axes.flat:
         ax.grid(alpha=0.3)
-    for ax, note_ax, cols, unit in ((axes[0, 0], notes[0], ("v", "v_c", "v_ref"), "m/s"),
-                                    (axes[0, 1], notes[1], ("omega", "omega_c", "omega_ref"),
-                                     "rad/s")):
-        vals = np.concatenate([df[c].to_numpy() for df in runs.values() for c in cols[::2]
-                               if c in df])
-        lo, hi = np.nanpercentile(vals, [0.5, 99.5])
-        pad = 0.15 * (hi - lo) + 1e-3
-        ax.set_ylim(lo - pad, hi + pad)
-        _off_scale(ax, note_ax, runs, cols[:2], col, unit)
+    entries = []
+    for ax, lim, hits, (_, unit) in zip(axes[0], limits, found, speeds, strict=True):
+        ax.set_ylim(*lim)
         ax.set_xlabel("t [s]")
+        entries += _mark_off_scale(ax, hits, col, unit)
     handles = [Line2D([], [], color=col[n], lw=1.5, label=n) for n in runs]
-    # a line-style key, not a data series: the label says so
+    # line-style keys, not data series: grey, and the label says which lines they stand for
     handles += [Line2D([], [], color="grey", lw=1.3,
-                       label="line style, any colour: solid = measured v, ω; applied τ"),
+                       label="solid (any colour): measured v, ω; applied τ"),
                 Line2D([], [], color="grey", lw=0.9, ls=":",
-                       label="line style, any colour: dotted = command v_c, ω_c; commanded τ")]
+                       label="dotted (any colour): commands v_c, ω_c; commanded τ")]
     if has_ref:
         handles.append(Line2D([], [], **{**REF_STYLE, "label": "reference (v_r, ω_r)"}))
     handles.append(Patch(color="tab:green", alpha=0.3, label=f"|τ| ≤ τ_max = {tau_max:g} N m"))
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout(rect=(0, 0.1, 1, 1))
-    fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 3), fontsize=8,
-               frameon=False)
+    bottom_legend(fig, handles, [h.get_label() for h in handles], 3)
+    _off_scale_key(note_ax, entries)
     return save(fig, path)
+
+
+def _speed_limits(runs: Mapping[str, pd.DataFrame], cols: Sequence[str]) -> tuple:
+    """The y-limits of a speed panel: the 0.5-99.5 % range of the measured speed and the
+    reference (``cols`` [0] and [2], the command [1] left out: it spikes), padded by 15 %."""
+    vals = np.concatenate([df[c].to_numpy() for df in runs.values() for c in cols[::2]
+                           if c in df])
+    lo, hi = np.nanpercentile(vals, [0.5, 99.5])
+    pad = 0.15 * (hi - lo) + 1e-3
+    return float(lo - pad), float(hi + pad)
 
 
 def betas(scen_runs: Mapping[str, pd.DataFrame], title: str, path: Path) -> Path:

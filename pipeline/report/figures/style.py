@@ -15,8 +15,51 @@ _PALETTE = ("tab:orange", "tab:blue", "tab:green", "tab:red", "tab:purple", "tab
 
 
 def colours(labels: Sequence[str]) -> dict:
-    """A fixed colour per label, in order."""
+    """A fixed colour per label, in order.
+
+    Build it once from every label a report draws (e.g. the thesis's gains, then each tuned
+    set) and pass it to every figure: a figure that draws only some of the labels then keeps
+    each label's colour (building it from a figure's own labels would shift the colours of
+    the labels after a missing one)."""
     return {lab: _PALETTE[i % len(_PALETTE)] for i, lab in enumerate(labels)}
+
+
+def fitting_legend(parent, handles: Sequence, labels: Sequence[str], ncol: int,
+                   fontsize: float = 8, **kw):
+    """A legend on ``parent`` (a Figure or an Axes) with as many of ``ncol`` columns as keep
+    it inside the figure's width (fewer, longer columns otherwise).
+
+    Parameters
+    ----------
+    parent : Figure or Axes — where the legend goes
+    handles, labels : the legend's entries
+    ncol : int — the most columns wanted
+    fontsize : float [pt]
+    kw : passed to ``legend`` (loc, bbox_to_anchor, title, ...)
+
+    Returns
+    -------
+    matplotlib.legend.Legend
+    """
+    fig = parent if isinstance(parent, Figure) else parent.figure
+    renderer = fig.canvas.get_renderer()
+    for n in range(min(ncol, len(labels)), 1, -1):
+        leg = parent.legend(handles, labels, ncol=n, fontsize=fontsize, frameon=False, **kw)
+        box = leg.get_window_extent(renderer)
+        if box.x0 >= 0 and box.x1 <= fig.bbox.width:
+            return leg
+        leg.remove()
+    return parent.legend(handles, labels, ncol=1, fontsize=fontsize, frameon=False, **kw)
+
+
+def bottom_legend(fig: Figure, handles: Sequence, labels: Sequence[str], ncol: int,
+                  fontsize: float = 8, **kw):
+    """One legend under all axes (:func:`fitting_legend`), and the axes laid out above it
+    (``tight_layout``), so that the legend hides no data and nothing of it is cut off."""
+    leg = fitting_legend(fig, handles, labels, ncol, fontsize, loc="lower center", **kw)
+    height = leg.get_window_extent(fig.canvas.get_renderer()).height / fig.bbox.height
+    fig.tight_layout(rect=(0, min(height + 0.01, 0.6), 1, 1))
+    return leg
 
 
 def subplots(nrows: int = 1, ncols: int = 1, *, figsize: tuple, **kw):
