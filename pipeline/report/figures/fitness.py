@@ -2,7 +2,9 @@
 
 A fitness that holds a divergence penalty is known by its ``diverged`` flag (never by its
 size: see :mod:`pipeline.report.divergence`); it is drawn on a red band a decade above the
-finite values, on a visibly cut axis, so that it does not squash the scale.
+finite values, on a visibly cut axis, so that it does not squash the scale. Fitness values of
+two metrics (e.g. ITAE and RMS e_pos sums) never share an axis: each metric gets its own,
+labelled with the metric and its unit (:func:`by_metric`, :func:`metric_label`).
 """
 
 from __future__ import annotations
@@ -14,8 +16,10 @@ import numpy as np
 import pandas as pd
 from matplotlib.ticker import FixedLocator, MaxNLocator, NullFormatter
 
+from twmr_core.metrics import METRIC_UNITS
+
 from ..divergence import quantile_diverged
-from .style import save, subplots
+from .style import bottom_legend, save, subplots
 
 # the reference lines are the reference gains simulated here, not numbers the thesis reports
 THESIS_GAINS_HERE = "thesis gains, simulated here"
@@ -69,11 +73,16 @@ def _penalty_band(ax, ceil: float, true_values):
     major = [10.0 ** k for k in range(k0, k1 + 1) if lo <= 10.0 ** k < brk]
     minor = [m * 10.0 ** k for k in range(k0, k1 + 1) for m in range(2, 10)
              if lo <= m * 10.0 ** k < brk]
+    labels = [f"$10^{{{int(round(np.log10(t)))}}}$" for t in major]
+    if len(major) < 2:  # less than a decade below the cut: 2, 3 and 5 times a decade too
+        extra = [t for t in minor if round(t / 10.0 ** np.floor(np.log10(t))) in (2, 3, 5)]
+        minor = [t for t in minor if t not in extra]
+        major = sorted(major + extra)
+        labels = [f"{t:g}" for t in major]
     ax.yaxis.set_major_locator(FixedLocator(major + [ceil]))
     ax.yaxis.set_minor_locator(FixedLocator(minor))
     ax.yaxis.set_minor_formatter(NullFormatter())
-    ax.set_yticks(major + [ceil], [f"$10^{{{int(round(np.log10(t)))}}}$" for t in major]
-                  + ["diverged"])
+    ax.set_yticks(major + [ceil], labels + ["diverged"])
 
 
 def _titles(frame: pd.DataFrame, key: str = "controller") -> dict:
@@ -81,6 +90,27 @@ def _titles(frame: pd.DataFrame, key: str = "controller") -> dict:
     if "title" in frame:
         return dict(zip(frame[key], frame["title"], strict=True))
     return {k: str(k).upper() for k in frame[key]}
+
+
+def metric_label(metric: str | None) -> str:
+    """A fitness's name and unit on an axis: 'fitness: weighted Σ ITAE [mixed·s²]' (only
+    'fitness' for None, a frame without a metric column)."""
+    if metric is None:
+        return "fitness"
+    unit = METRIC_UNITS.get(metric)
+    return f"fitness: weighted Σ {metric.upper()}" + (f" [{unit}]" if unit else "")
+
+
+def by_metric(frame: pd.DataFrame) -> dict:
+    """{fitness metric: [group keys]} of a frame's 'controller' column, in the frame's order,
+    the metrics in the order they first appear; one metric None when the frame has no
+    'metric' column. Fitness values of two metrics never share an axis."""
+    if "metric" not in frame:
+        return {None: list(dict.fromkeys(frame["controller"]))}
+    out = {}
+    for ctrl, metric in dict(zip(frame["controller"], frame["metric"], strict=True)).items():
+        out.setdefault(metric, []).append(ctrl)
+    return out
 
 
 def _references(reference, ctrls) -> tuple[dict, np.ndarray, np.ndarray]:
@@ -91,48 +121,106 @@ def _references(reference, ctrls) -> tuple[dict, np.ndarray, np.ndarray]:
     return refs, vals, flags
 
 
+def carried_median(runs: pd.DataFrame) -> tuple[pd.Series, np.ndarray]:
+    """The median over seeds of the best-so-far fitness per generation, a run that stopped
+    before the last generation counted with the best it reached (its best so far does not
+    change after its last generation), so that the median never rises.
+
+    Parameters
+    ----------
+    runs : DataFrame with columns seed, gen, best, diverged of one panel
+
+    Returns
+    -------
+    median : Series indexed by gen
+    diverged : ndarray of bool — whether a diverged run's value enters each median
+    """
+    best = runs.pivot(index="gen", columns="seed", values="best").sort_index().ffill()
+    div = runs.pivot(index="gen", columns="seed", values="diverged").sort_index().ffill()
+    flags = [quantile_diverged(b[b.notna()], d[b.notna()].astype(bool), 0.5)
+             for (_, b), (_, d) in zip(best.iterrows(), div.iterrows(), strict=True)]
+    return best.median(axis=1), np.asarray(flags, dtype=bool)
+
+
+def _panel_grid(groups: dict, ncol_max: int = 3) -> tuple[int, list]:
+    """Columns and, per group, its cells (row, column) of a grid in which every group starts a
+    new row, so that no row mixes two groups."""
+    ncol = min(max(len(g) for g in groups.values()), ncol_max)
+    cells, row = [], 0
+    for g in groups.values():
+        cells.append([(row + i // ncol, i % ncol) for i in range(len(g))])
+        row += int(np.ceil(len(g) / ncol))
+    return ncol, cells
+
+
 def convergence(gens: pd.DataFrame, path: Path,
                 reference: Mapping[str, tuple[float, bool]] | None = None,
-                ylabel: str = "fitness",
                 reference_name: Mapping[str, str] | None = None) -> Path:
-    """Best fitness per generation, one thin line per seed and the median over seeds in bold,
-    one panel per controller, in the frame's order.
+    """Best fitness per generation, one thin line per seed and the median over seeds in bold
+    (:func:`carried_median`: a run that stopped earlier keeps its last best so far, drawn
+    dotted to the panel's last generation), one panel per controller, in the frame's order.
+    Panels of one fitness metric share a y-axis, labelled with the metric and its unit; each
+    metric starts a new row of panels (:func:`by_metric`).
 
     Parameters
     ----------
     gens : DataFrame with columns controller (the group key), seed, gen, best (the run's
         best-so-far fitness), diverged (bool: the best-so-far individual diverged) and
-        optionally title (the panel title, e.g. with the experiment)
+        optionally title (the panel title, e.g. with the experiment) and metric (the fitness
+        metric of the group's experiment, a SPEC §8 name)
     reference : {controller: (fitness, diverged)} of reference gains, drawn as a horizontal line
     reference_name : {controller: what the reference gains are}, default
         :data:`THESIS_GAINS_HERE`
     """
     names = reference_name or {}
-    ctrls = list(dict.fromkeys(gens["controller"]))
+    groups = by_metric(gens)
     titles = _titles(gens)
-    ncol = min(len(ctrls), 3)
-    nrow = int(np.ceil(len(ctrls) / ncol))
+    ncol, cells = _panel_grid(groups)
+    nrow = cells[-1][-1][0] + 1
+    fig, axes = subplots(nrow, ncol, figsize=(5.2 * ncol, 4.0 * nrow), squeeze=False)
+    used = {cell for group in cells for cell in group}
+    for (i, j), ax in np.ndenumerate(axes):
+        ax.set_visible((i, j) in used)
+    for (metric, ctrls), group in zip(groups.items(), cells, strict=True):
+        gaxes = [axes[c] for c in group]
+        for ax in gaxes[1:]:
+            ax.sharey(gaxes[0])
+        _convergence_group(gens[gens["controller"].isin(ctrls)], ctrls, gaxes, titles,
+                           reference, names)
+        for ax, (_, j) in zip(gaxes, group, strict=True):
+            if j == 0:
+                ax.set_ylabel(f"best so far, {metric_label(metric)}")
+    # one legend for all panels, below them, so that it hides no line
+    handles = {}
+    for ax in axes.flat:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            handles.setdefault(lab, h)
+    bottom_legend(fig, list(handles.values()), list(handles), 8)
+    return save(fig, path)
+
+
+def _convergence_group(gens: pd.DataFrame, ctrls: list, axes: list, titles: dict, reference,
+                       names: Mapping[str, str]) -> None:
+    """The panels of :func:`convergence` of one fitness metric, on one y scale."""
     refs, ref_vals, ref_div = _references(reference, ctrls)
     ceil = _ceiling(np.concatenate([gens["best"].to_numpy(float), ref_vals]),
                     np.concatenate([gens["diverged"].to_numpy(bool), ref_div]))
-    fig, axes = subplots(nrow, ncol, figsize=(5.2 * ncol, 4.0 * nrow), squeeze=False,
-                         sharey=True)
-    for ax in axes.flat[len(ctrls):]:
-        ax.set_visible(False)
     any_pen = False
-    for ax, ctrl in zip(axes.flat, ctrls, strict=False):
-        sub = gens[gens["controller"] == ctrl].copy()
+    for ax, ctrl in zip(axes, ctrls, strict=True):
+        own = gens[gens["controller"] == ctrl]
+        sub = own.copy()
         pen = sub["diverged"].to_numpy(bool)
         any_pen |= bool(pen.any())
         sub.loc[pen, "best"] = ceil
+        last_gen = sub["gen"].max()
         for seed, g in sub.groupby("seed"):
-            ax.plot(g["gen"], g["best"], lw=0.9, alpha=0.7, marker=".", ms=3,
-                    label=f"seed {seed}")
-        own = gens[gens["controller"] == ctrl]
-        med = own.groupby("gen")["best"].median()
-        med_div = [quantile_diverged(g["best"], g["diverged"], 0.5)
-                   for _, g in own.groupby("gen")]
-        med = med.where(~np.asarray(med_div, dtype=bool), ceil)
+            (line,) = ax.plot(g["gen"], g["best"], lw=0.9, alpha=0.7, marker=".", ms=3,
+                              label=f"seed {seed}")
+            if g["gen"].iloc[-1] < last_gen:  # stopped earlier: its best so far carried on
+                ax.plot([g["gen"].iloc[-1], last_gen], [g["best"].iloc[-1]] * 2, lw=0.9,
+                        ls=":", color=line.get_color(), alpha=0.7)
+        med, med_div = carried_median(own)
+        med = med.where(~med_div, ceil)
         ax.plot(med.index, med.to_numpy(), color="black", lw=2.2, label="median")
         if ctrl in refs:
             (r, r_div), name = refs[ctrl], names.get(ctrl, THESIS_GAINS_HERE)
@@ -150,40 +238,51 @@ def convergence(gens: pd.DataFrame, path: Path,
         ax.set_title(titles[ctrl], fontsize=10)
         ax.grid(alpha=0.3)
     if any_pen:
-        for ax, ctrl in zip(axes.flat, ctrls, strict=False):
+        for ax, ctrl in zip(axes, ctrls, strict=True):
             own = gens[(gens["controller"] == ctrl) & gens["diverged"]]["best"].to_numpy(float)
             if ctrl in refs and refs[ctrl][1]:
                 own = np.append(own, refs[ctrl][0])
             _penalty_band(ax, ceil, own)
-    for row in axes:
-        row[0].set_ylabel(f"best so far, {ylabel}")
-    # one legend for all panels, below them, so that it hides no line
-    handles = {}
-    for ax in axes.flat[:len(ctrls)]:
-        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
-            handles.setdefault(lab, h)
-    fig.tight_layout(rect=(0, 0.08 / nrow, 1, 1))
-    fig.legend(handles.values(), handles.keys(), loc="lower center", fontsize=8,
-               ncol=min(len(handles), 8), frameon=False)
-    return save(fig, path)
 
 
 def fitness_box(best: pd.DataFrame, path: Path,
                 reference: Mapping[str, tuple[float, bool]] | None = None,
-                ylabel: str = "fitness",
                 reference_name: Mapping[str, str] | None = None) -> Path:
     """Box plot of the best fitness per controller over seeds, each seed as a dot; a seed whose
-    best diverged is drawn on the red penalty band (see :func:`convergence`).
+    best diverged is drawn on the red penalty band (see :func:`convergence`). One axis per
+    fitness metric (:func:`by_metric`), labelled with the metric and its unit.
 
     Parameters
     ----------
     best : DataFrame with columns controller (the group key), best_fitness, diverged (bool)
-        and optionally title (the tick label)
+        and optionally title (the tick label) and metric (the fitness metric)
     reference, reference_name : as in :func:`convergence`
     """
     names = reference_name or {}
-    ctrls = list(dict.fromkeys(best["controller"]))
+    groups = by_metric(best)
     titles = _titles(best)
+    sizes = [len(c) for c in groups.values()]
+    fig, axes = subplots(1, len(groups), figsize=(1.9 * sum(sizes) + 3.0 * len(groups), 4.6),
+                         squeeze=False, gridspec_kw={"width_ratios": sizes})
+    for ax, (metric, ctrls) in zip(axes[0], groups.items(), strict=True):
+        _box_axis(ax, best[best["controller"].isin(ctrls)], ctrls, titles, reference, names)
+        ax.set_ylabel(f"best {metric_label(metric)}")
+    fig.suptitle("Best fitness per controller over seeds (whiskers: min-max)"
+                 + ("; one axis per fitness metric" if len(groups) > 1 else ""), fontsize=9)
+    handles = {}
+    for ax in axes.flat:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            handles.setdefault(lab, h)
+    if handles:
+        bottom_legend(fig, list(handles.values()), list(handles), 4)
+    else:
+        fig.tight_layout()
+    return save(fig, path)
+
+
+def _box_axis(ax, best: pd.DataFrame, ctrls: list, titles: dict, reference,
+              names: Mapping[str, str]) -> None:
+    """The boxes of :func:`fitness_box` of one fitness metric, on one y scale."""
     refs, ref_vals, ref_div = _references(reference, ctrls)
     allv = np.concatenate([best["best_fitness"].to_numpy(float), ref_vals])
     alld = np.concatenate([best["diverged"].to_numpy(bool), ref_div])
@@ -193,7 +292,6 @@ def fitness_box(best: pd.DataFrame, path: Path,
         sel = best["controller"] == c
         d = best.loc[sel, "best_fitness"].to_numpy(dtype=float)
         data.append(np.where(best.loc[sel, "diverged"].to_numpy(bool), ceil, d))
-    fig, ax = subplots(figsize=(1.9 * len(ctrls) + 3.0, 4.4))
     ax.boxplot(data, whis=(0, 100), widths=0.5)
     ax.set_xticks(range(1, len(ctrls) + 1), [titles[c] for c in ctrls], fontsize=8)
     rng = np.random.default_rng(0)  # jitter only
@@ -217,10 +315,4 @@ def fitness_box(best: pd.DataFrame, path: Path,
         ax.set_yscale("log")
     if alld.any():
         _penalty_band(ax, ceil, allv[alld])
-    ax.set_ylabel(f"best {ylabel}")
-    ax.set_title("Best fitness per controller over seeds (whiskers: min-max)", fontsize=9)
     ax.grid(alpha=0.3, axis="y")
-    if labelled:
-        ax.legend(fontsize=8, loc="lower right")
-    fig.tight_layout()
-    return save(fig, path)
