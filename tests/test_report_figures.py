@@ -11,12 +11,29 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from pipeline.report.figures import fitness as fitness_figures
+from pipeline.report.figures import robustness as robustness_figures
+from pipeline.report.figures import runs as run_figures
+from pipeline.report.figures.fitness import by_metric, carried_median
 from pipeline.report.figures.robustness import percent_label
-from pipeline.report.figures.runs import _off_scale, _torque_axis
-from pipeline.report.figures.style import subplots
+from pipeline.report.figures.runs import (
+    NOTHING_OFF_SCALE,
+    OFF_SCALE_TITLE,
+    _mark_off_scale,
+    _off_scale_key,
+    _torque_axis,
+    off_scale,
+    velocities_torques,
+)
+from pipeline.report.figures.style import colours, subplots
 from pipeline.report.figures.thesis import REPORTED
 from pipeline.report.results import Setup
-from pipeline.report.sections.figures import EIGHT_PERIOD, _full_lap_eight, reported_frame
+from pipeline.report.sections.figures import (
+    EIGHT_PERIOD,
+    _full_lap_eight,
+    _quiet_label,
+    reported_frame,
+)
 from pipeline.report.simulations import simulate_set
 from pipeline.report.thesis import THESIS_REPORTED
 from twmr_core import THESIS_GAINS
@@ -31,13 +48,16 @@ def test_off_scale_values_are_marked_and_listed_with_their_value():
     v = np.sin(t)
     v[3] = -91.25  # a spike far below the axis
     runs = {"a": pd.DataFrame({"t": t, "v": v, "v_c": np.sin(t)})}
+    found = off_scale(runs, ("v", "v_c"), -1.0, 1.0)
+    assert found == [("a", "v", "min", -91.25, 0.03)]  # v_c stays inside the axis
     fig, (ax, note) = subplots(2, 1, figsize=(4, 4))
     ax.plot(t, v)
     ax.set_ylim(-1.0, 1.0)
-    _off_scale(ax, note, runs, ("v", "v_c"), {"a": "tab:blue"}, "m/s")
-    texts = _texts(note)
-    assert any("v min -91.25 m/s, t = 0.03 s" in s for s in texts)
-    assert not any("v_c" in s for s in texts)  # v_c stays inside the axis
+    entries = _mark_off_scale(ax, found, {"a": "tab:blue"}, "m/s")
+    leg = _off_scale_key(note, entries)
+    texts = [x.get_text() for x in leg.get_texts()]
+    assert texts == ["v min -91.25 m/s, t = 0.03 s"]
+    assert "▲ above / ▼ below" in leg.get_title().get_text()
     assert ax.get_ylim() == (-1.0, 1.0)  # the axis is not stretched
     markers = [ln for ln in ax.lines if ln.get_marker() == "v"]
     assert len(markers) == 1 and markers[0].get_ydata()[0] == -1.0
@@ -46,10 +66,71 @@ def test_off_scale_values_are_marked_and_listed_with_their_value():
 def test_nothing_off_scale_says_so():
     t = np.linspace(0.0, 1.0, 11)
     runs = {"a": pd.DataFrame({"t": t, "v": t, "v_c": t})}
-    fig, (ax, note) = subplots(2, 1, figsize=(4, 4))
-    ax.set_ylim(-2.0, 2.0)
-    _off_scale(ax, note, runs, ("v", "v_c"), {"a": "k"}, "m/s")
-    assert _texts(note) == ["no value off scale above"]
+    assert off_scale(runs, ("v", "v_c"), -2.0, 2.0) == []
+    fig, note = subplots(figsize=(4, 1))
+    assert _off_scale_key(note, []) is None
+    assert _texts(note) == [NOTHING_OFF_SCALE]
+
+
+def _run_frame(t, spike: float, seed: int) -> pd.DataFrame:
+    """A run of every column the run figures draw, with spikes of ``spike``
+    in the speeds and their commands (off any sensible axis)."""
+    rng = np.random.default_rng(seed)
+    base = np.sin(t) + 0.1 * rng.standard_normal(t.size)
+    df = pd.DataFrame({"t": t, "x": t, "y": base, "x_ref": t, "y_ref": np.sin(t)})
+    for c in ("v", "v_c", "omega", "omega_c"):
+        col = base.copy()
+        col[5 + seed] = spike * (seed + 1.37)
+        col[40 + seed] = -spike * (seed + 2.11)
+        df[c] = col
+    df["v_ref"], df["omega_ref"] = np.sin(t), np.cos(t)
+    for c in ("e_x", "e_y", "e_theta", "e_pos"):
+        df[c] = np.abs(base)
+    for side in ("r", "l"):
+        df[f"tau_{side}"] = 30.0 * base
+        df[f"tau_{side}_cmd"] = 3000.0 * base
+    return df
+
+
+def _overlap(a, b) -> bool:
+    return a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
+
+
+def _saved(monkeypatch, module) -> list:
+    """The Figures ``module``'s figure functions save from now on (they return only paths)."""
+    figs, save = [], module.save
+    monkeypatch.setattr(module, "save", lambda fig, path: figs.append(fig) or save(fig, path))
+    return figs
+
+
+def test_velocities_torques_keeps_every_key_inside_the_figure_and_apart(tmp_path, monkeypatch):
+    """Five runs, each off scale above and below in v, v_c, ω and ω_c (40 entries): the
+    off-scale key and the legend lie inside the figure, no two entries overlap, and the key
+    covers no panel."""
+    t = np.linspace(0.0, 5.0, 200)
+    labels = [f"tuned AFSMC, experiment number {i} (seed {i})" for i in range(5)]
+    runs = {lab: _run_frame(t, 50.0, i) for i, lab in enumerate(labels)}
+    col = colours(labels)
+    figs = _saved(monkeypatch, run_figures)
+    velocities_torques(runs, "title", tmp_path / "vt.png", 20.45, col=col)
+    fig = figs[0]
+    fig.canvas.draw()  # at the figure's own dpi (savefig drew at DPI)
+    renderer = fig.canvas.get_renderer()
+    legends = [ax.get_legend() for ax in fig.axes if ax.get_legend()] + fig.legends
+    assert len(legends) == 2
+    key = next(leg for leg in legends if leg.get_title().get_text() == OFF_SCALE_TITLE)
+    assert len(key.get_texts()) == len(runs) * 4 * 2  # min and max of v, v_c, ω, ω_c
+    for leg in legends:
+        box = leg.get_window_extent(renderer)
+        assert box.x0 >= 0 and box.x1 <= fig.bbox.width and box.y0 >= 0
+    boxes = [x.get_window_extent(renderer) for x in key.get_texts()]
+    assert not any(_overlap(a, b) for i, a in enumerate(boxes) for b in boxes[i + 1:])
+    panels = [ax for ax in fig.axes if ax.axison]
+    assert len(panels) == 4
+    kbox = key.get_window_extent(renderer)
+    assert not any(_overlap(kbox, ax.get_tightbbox(renderer)) for ax in panels)
+    # each entry in its run's colour
+    assert {x.get_color() for x in key.get_texts()} == set(col.values())
 
 
 def test_torque_ticks_skip_decades_closer_than_ten_tau_max():
@@ -84,9 +165,9 @@ def test_reported_frame_puts_each_reported_number_beside_ours():
 
 def test_the_eight_runs_one_full_lap():
     setup = Setup.from_config(None)
-    lap = _full_lap_eight(setup, "afsmc", "thesis", [], {sc.name: sc.name
-                                                         for sc in setup.scenarios})
-    assert len(lap) == 2  # the two eight scenarios
+    lap, quiet = _full_lap_eight(setup, "afsmc", "thesis", [], {sc.name: sc.name
+                                                                for sc in setup.scenarios})
+    assert len(lap) == 2 and quiet == {}  # the two eight scenarios, neither disturbed
     for runs in lap.values():
         df = runs["thesis"]
         assert df["t"].iloc[-1] >= EIGHT_PERIOD - 1e-9
@@ -103,8 +184,8 @@ def test_the_full_lap_runs_each_tuned_set_on_its_own_experiments_plant():
         replace(sc, T=0.05, plant=(sc.plant or setup.nominal).replace(saturation=True))
         for sc in setup.scenarios))
     tuned = simulate_set("afsmc", THESIS_GAINS["afsmc"], limited)
-    lap = _full_lap_eight(setup, "afsmc", "thesis", [("limited", tuned)],
-                          {sc.name: sc.name for sc in setup.scenarios}, {"limited": limited})
+    lap, _ = _full_lap_eight(setup, "afsmc", "thesis", [("limited", tuned)],
+                             {sc.name: sc.name for sc in setup.scenarios}, {"limited": limited})
     tau_max = setup.nominal.tau_max
     for runs in lap.values():
         assert runs["limited"]["t"].iloc[-1] >= EIGHT_PERIOD - 1e-9
@@ -112,3 +193,147 @@ def test_the_full_lap_runs_each_tuned_set_on_its_own_experiments_plant():
         assert applied <= tau_max + 1e-12
         # the Table 5.2 gains need far more than tau_max without the limit (SPEC §12)
         assert runs["thesis"][["tau_r", "tau_l"]].abs().to_numpy().max() > 10 * tau_max
+
+
+def test_a_disturbed_experiment_runs_its_full_lap_without_its_disturbance_and_says_so():
+    """real_robot's scenarios carry a disturbance sampled for 5 s: its gains still get a full
+    lap of every eight, without the disturbance, under a label that says so."""
+    setup = Setup.from_config(None)
+    push = np.full((2 * 50 + 1, 2), 5.0)  # [N], [N m]
+    disturbed = replace(setup, scenarios=tuple(
+        replace(sc, T=0.05, disturbance=push) for sc in setup.scenarios))
+    tuned = simulate_set("afsmc", THESIS_GAINS["afsmc"], disturbed)
+    lap, quiet = _full_lap_eight(setup, "afsmc", "thesis", [("robot", tuned)],
+                                 {sc.name: sc.name for sc in setup.scenarios},
+                                 {"robot": disturbed})
+    shown = "robot, lap without its disturbance"
+    assert quiet == {shown: "robot"}
+    assert len(lap) == 2
+    for runs in lap.values():
+        assert set(runs) == {"thesis", shown}
+        assert runs[shown]["t"].iloc[-1] >= EIGHT_PERIOD - 1e-9
+        # without a disturbance, the gains on the same plant retrace the thesis's run
+        np.testing.assert_array_equal(runs[shown]["x"], runs["thesis"]["x"])
+    noisy = replace(setup.scenarios[0], T=0.05, noise=np.zeros((51, 5)))
+    assert _quiet_label("robot", [noisy]) == "robot, lap without its measurement noise"
+
+
+def _lines_of(ax) -> dict:
+    return {ln.get_label(): ln.get_color() for ln in ax.lines
+            if not ln.get_label().startswith("_")}
+
+
+def test_a_label_keeps_its_colour_in_a_figure_that_leaves_another_out(tmp_path, monkeypatch):
+    """The report's colour map goes to every run figure: a panel (or figure) without the
+    first label draws the others in their own colours, not shifted up the palette."""
+    t = np.linspace(0.0, 1.0, 60)
+    labels = ["thesis", "best", "robot", "saturated"]
+    col = colours(labels)
+    frame = _run_frame(t, 0.0, 0)
+    figs = _saved(monkeypatch, run_figures)
+    run_figures.xy_paths({"all": dict.fromkeys(labels, frame),
+                          "some": dict.fromkeys(labels[1:], frame)}, tmp_path / "a.png",
+                         col=col)
+    run_figures.xy_paths({"lap": {"thesis": frame, "saturated": frame}}, tmp_path / "b.png",
+                         col=col)
+    run_figures.errors({"best": frame, "saturated": frame}, "e", tmp_path / "c.png", col=col)
+    for fig in figs:
+        for ax in fig.axes:
+            for lab, c in _lines_of(ax).items():
+                if lab in col:
+                    assert c == col[lab], (lab, c)
+    assert _lines_of(figs[1].axes[0])["saturated"] == col["saturated"] != col["robot"]
+
+
+def _gens(rows) -> pd.DataFrame:
+    return pd.DataFrame(rows, columns=["controller", "seed", "gen", "best", "diverged"])
+
+
+def test_the_median_best_so_far_never_rises_when_a_run_stops_earlier():
+    """As in the trial's JADE panel: only seed 1 has a last generation, its best so far is
+    the worst; the median of that generation is not seed 1's alone."""
+    rows = []
+    for seed, vals in ((1, [30.0, 25.0, 20.0, 19.08]), (2, [20.0, 16.0, 15.06]),
+                       (3, [18.0, 14.0, 12.0])):
+        b = np.minimum.accumulate(vals)
+        rows += [("smc", seed, g, v, False) for g, v in enumerate(b)]
+    med, div = carried_median(_gens(rows))
+    assert list(med.index) == [0, 1, 2, 3]
+    assert (np.diff(med.to_numpy()) <= 0).all()
+    assert med.iloc[-1] == 15.06  # median of 19.08 and the carried 15.06, 12.0
+    assert not div.any()
+
+
+def test_the_carried_median_keeps_the_diverged_flag_of_a_carried_run():
+    rows = [("a", 1, 0, 1e12, True), ("a", 1, 1, 1e12, True), ("a", 2, 0, 1e12, True),
+            ("a", 3, 0, 5.0, False), ("a", 3, 1, 4.0, False)]
+    med, div = carried_median(_gens(rows))
+    assert div.tolist() == [True, True]  # seed 2's penalty stays the median at gen 1
+
+
+def test_fitness_of_two_metrics_never_shares_an_axis(tmp_path, monkeypatch):
+    rows = []
+    for ctrl, scale in (("itae afsmc", 1.0), ("itae smc", 10.0), ("rms afsmc", 0.1)):
+        for seed in (1, 2):
+            rows += [(ctrl, seed, g, scale * (5.0 - g + seed), False) for g in range(4)]
+    gens = _gens(rows)
+    gens["metric"] = gens["controller"].str.split().str[0].map(
+        {"itae": "itae", "rms": "rms_e_pos"})
+    assert by_metric(gens) == {"itae": ["itae afsmc", "itae smc"], "rms_e_pos": ["rms afsmc"]}
+    figs = _saved(monkeypatch, fitness_figures)
+    fitness_figures.convergence(gens, tmp_path / "c.png")
+    axes = {ax.get_title(): ax for ax in figs[0].axes if ax.get_visible()}
+    itae, itae2, rms = axes["ITAE AFSMC"], axes["ITAE SMC"], axes["RMS AFSMC"]
+    shared = itae.get_shared_y_axes()
+    assert shared.joined(itae, itae2) and not shared.joined(itae, rms)
+    # a new row for the other metric, each row labelled with its metric and unit
+    assert rms.get_subplotspec().rowspan.start > itae.get_subplotspec().rowspan.start
+    assert itae.get_ylabel() == "best so far, fitness: weighted Σ ITAE [mixed·s²]"
+    assert rms.get_ylabel() == "best so far, fitness: weighted Σ RMS_E_POS [m]"
+    best = gens[gens["gen"] == 3].rename(columns={"best": "best_fitness"})
+    fitness_figures.fitness_box(best, tmp_path / "b.png")
+    box_axes = [ax for ax in figs[1].axes if ax.get_ylabel()]
+    assert [ax.get_ylabel() for ax in box_axes] == [
+        "best fitness: weighted Σ ITAE [mixed·s²]", "best fitness: weighted Σ RMS_E_POS [m]"]
+    assert not box_axes[0].get_shared_y_axes().joined(*box_axes)
+    assert [len(ax.get_xticklabels()) for ax in box_axes] == [2, 1]
+
+
+def test_the_count_above_a_robustness_axis_sits_above_its_top(tmp_path, monkeypatch):
+    """Values above ``ymax`` are counted above the axis top, on a box, clear of the data and of
+    the panel's title."""
+    rng = np.random.default_rng(0)
+    rows = [{"controller": "afsmc", "scenario": "eight", "scenario_index": 0,
+             "saturation": sat, "disturbed": dist, "diverged": False,
+             "max_abs_tau": v}
+            for sat in (False, True) for dist in (False, True)
+            for v in np.append(10.0 ** rng.uniform(3, 8.9, 40), 2e9)]
+    figs = _saved(monkeypatch, robustness_figures)
+    robustness_figures.boxes(pd.DataFrame(rows), "max_abs_tau", "max |τ|", "t",
+                             tmp_path / "r.png", ymax=1e9)
+    fig = figs[0]
+    fig.canvas.draw()  # at the figure's own dpi (savefig drew at DPI)
+    renderer = fig.canvas.get_renderer()
+    ax = fig.axes[0]
+    marks = [a for a in ax.texts if a.get_text() == "1 ↑"]
+    assert len(marks) == 4
+    top = ax.get_window_extent(renderer).y1
+    title = ax.title.get_window_extent(renderer)
+    for m in marks:
+        box = m.get_bbox_patch().get_window_extent(renderer)
+        assert box.y0 >= top and not _overlap(box, title)
+
+
+def test_a_fitness_axis_of_less_than_a_decade_below_the_cut_keeps_readable_ticks(tmp_path,
+                                                                                   monkeypatch):
+    """RMS e_pos sums of 3 to 8 m under a penalty band: more than the one decade tick."""
+    rows = [("rms", seed, g, v, False) for seed, vals in ((1, [8.0, 5.0, 3.2]),
+                                                          (2, [6.0, 4.0, 3.5]))
+            for g, v in enumerate(vals)] + [("rms", 3, 0, 1e12, True)]
+    figs = _saved(monkeypatch, fitness_figures)
+    fitness_figures.convergence(_gens(rows), tmp_path / "c.png")
+    ax = figs[0].axes[0]
+    labels = [t.get_text() for t in ax.get_yticklabels()]
+    assert labels[-1] == "diverged"
+    below = [float(s) for s in labels[:-1]]
+    assert len(below) >= 2 and min(below) <= 3.2 and max(below) >= 8.0

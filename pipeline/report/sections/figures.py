@@ -14,6 +14,7 @@ from ...tables import scenario_label
 from ..figures import fitness as fitness_figures
 from ..figures import runs as run_figures
 from ..figures.fitness import TEXTBOOK_GAINS_HERE, THESIS_GAINS_HERE
+from ..figures.style import colours
 from ..figures.thesis import REPORTED, reported_vs_reproduced
 from ..markdown import Document
 from ..results import ResultSet, Setup, panel_titles
@@ -56,26 +57,30 @@ def section_figures(doc: Document, setup: Setup, ctrl: str, thesis_runs: dict,
         "The thesis's reported RMS errors, peak and settling times (black diamonds) against "
         f"the same metrics of the thesis's gains and the tuned gains, both simulated here, "
         f"{ctrl.upper()}, per scenario, log scale")
-    doc.figure(run_figures.xy_paths(by_scen, fig_dir / "xy_paths.png"),
+    # one colour per gain set in every figure, also in one that draws only some of them
+    col = colours([thesis_label] + [label for label, _ in tuned_sets])
+    doc.figure(run_figures.xy_paths(by_scen, fig_dir / "xy_paths.png", col=col),
                f"XY path against the reference over the horizon, {ctrl.upper()} (Figs 5.5, "
                "5.9, 5.14)")
-    lap = _full_lap_eight(setup, ctrl, thesis_label, tuned_sets, labels, setups or {})
+    lap, quiet = _full_lap_eight(setup, ctrl, thesis_label, tuned_sets, labels, setups or {})
     if lap:
         doc.figure(run_figures.xy_paths(
             lap, fig_dir / "xy_paths_eight_full_lap.png",
             f"One full lap of the eight ({EIGHT_PERIOD:.1f} s; gains tuned on "
-            f"{max(sc.T for sc in setup.scenarios):g} s)"),
+            f"{max(sc.T for sc in setup.scenarios):g} s)",
+            col={**col, **{lab: col[base] for lab, base in quiet.items()}}),
             f"XY path over one full lap of the eight (its period 20π s = {EIGHT_PERIOD:.1f} s), "
             f"{ctrl.upper()}: the thesis's gains and the gains tuned by every experiment with "
-            "these scenarios, each on the plant of its own experiment")
+            "these scenarios, each on the plant of its own experiment"
+            + (f"; {_quiet_caption(quiet)}" if quiet else ""))
     for i, (name, d) in enumerate(by_scen.items(), start=1):
         doc.figure(run_figures.errors(d, f"Tracking errors, {ctrl.upper()}, {name}",
-                                      fig_dir / f"errors_{i}.png"),
+                                      fig_dir / f"errors_{i}.png", col=col),
                    f"e_x, e_y, e_θ, e_pos against time, {name} (Figs 5.3, 5.10, 5.15)")
     for i, (name, d) in enumerate(by_scen.items(), start=1):
         doc.figure(run_figures.velocities_torques(
             d, f"Velocities and wheel torques, {ctrl.upper()}, {name}",
-            fig_dir / f"velocities_torques_{i}.png", tau_max),
+            fig_dir / f"velocities_torques_{i}.png", tau_max, col=col),
             f"v, ω with their commands (values beyond the axes are marked at its edge and "
             f"listed); wheel torques, applied and commanded, with the ±τ_max band "
             f"(symmetric-log axis, linear inside ±τ_max), {name}")
@@ -103,24 +108,31 @@ def section_figures(doc: Document, setup: Setup, ctrl: str, thesis_runs: dict,
             rs = next(e for e in result_sets if e.name == sub["_exp"].iloc[0])
             ref[label] = rs.setup.fitness(c, DEFAULT_GAINS[c])
             ref_name[label] = TEXTBOOK_GAINS_HERE
-    metrics = {e.setup.config.fitness.metric for e in result_sets}
-    ylabel = f"fitness: weighted Σ {'/'.join(sorted(metrics)).upper()}"
-    doc.figure(fitness_figures.convergence(convergence_frame(result_sets, runs),
-                                           fig_dir / "ga_convergence.png", ref, ylabel=ylabel,
+    # each label's fitness metric: values of two metrics never share an axis
+    metric = {lab: next(e for e in result_sets if e.name == exp).setup.config.fitness.metric
+              for lab, exp in zip(runs["label"], runs["_exp"], strict=True)}
+    gens = convergence_frame(result_sets, runs)
+    gens["metric"] = gens["controller"].map(metric)
+    doc.figure(fitness_figures.convergence(gens, fig_dir / "ga_convergence.png", ref,
                                            reference_name=ref_name),
-               "GA convergence: best fitness so far per generation, one line per seed, "
-               "median in black; dashed red: the thesis's gains (Tables 5.1, 5.2) simulated here "
-               "on the same fitness scenarios (not a number the thesis reports); dash-dotted "
-               "purple: Kanayama's textbook-style gains, simulated here (not tuned); the red "
-               "band marks a cut axis: diverged (penalty) fitness, not to scale")
+               "GA convergence: best fitness so far per generation, one line per seed (dotted "
+               "on from a run's last generation: its best so far stays), median over the seeds "
+               "in black (a run that stopped earlier counted with its last best so far); one "
+               "y-axis per fitness metric, named with its unit on the axis; dashed red: the "
+               "thesis's gains (Tables 5.1, 5.2) simulated here on the same fitness scenarios "
+               "(not a number the thesis reports); dash-dotted purple: Kanayama's "
+               "textbook-style gains, simulated here (not tuned); the red band marks a cut "
+               "axis: diverged (penalty) fitness, not to scale")
     box = runs.rename(columns={"controller": "_c", "label": "controller",
                                "best_diverged": "diverged"})
     box["title"] = box["controller"].map(panel_titles(runs)).str.replace(
         ", experiment ", "\nexperiment ", regex=False)
-    doc.figure(fitness_figures.fitness_box(box, fig_dir / "fitness_box.png", ref, ylabel=ylabel,
+    box["metric"] = box["controller"].map(metric)
+    doc.figure(fitness_figures.fitness_box(box, fig_dir / "fitness_box.png", ref,
                                            reference_name=ref_name),
-               "Best fitness per controller over seeds (the red band marks a cut axis: "
-               "diverged (penalty) fitness, true value in its label)")
+               "Best fitness per controller over seeds, one axis per fitness metric, named "
+               "with its unit on the axis (the red band marks a cut axis: diverged (penalty) "
+               "fitness, true value in its label)")
 
 
 def reported_frame(setup: Setup, labels: dict, sets: list) -> pd.DataFrame:
@@ -145,26 +157,53 @@ def reported_frame(setup: Setup, labels: dict, sets: list) -> pd.DataFrame:
 
 
 def _full_lap_eight(setup: Setup, ctrl: str, thesis_label: str, tuned_sets: list,
-                    labels: dict, setups: dict | None = None) -> dict:
-    """{panel title: {label: frame}}: the eight scenarios of ``setup`` (those without a
-    disturbance or noise series, which are sampled for their own horizon) re-run for one full
-    period, with the thesis's gains and the gains of ``tuned_sets`` (read back from their
-    runs' parameters), each on the setup ``setups[label]`` of its experiment (default:
-    ``setup``)."""
-    def lap(s: Setup) -> Setup:
-        return replace(s, scenarios=tuple(
-            replace(sc, T=math.ceil(EIGHT_PERIOD / sc.dt) * sc.dt) for sc in s.scenarios
-            if str(sc.trajectory) == "eight" and sc.disturbance is None and sc.noise is None))
+                    labels: dict, setups: dict | None = None) -> tuple[dict, dict]:
+    """The eight scenarios of ``setup`` re-run for one full period, with the thesis's gains
+    and the gains of ``tuned_sets`` (read back from their runs' parameters), each on the
+    setup ``setups[label]`` of its experiment (default: ``setup``).
 
-    if not lap(setup).scenarios:
-        return {}
-    first = lap(setup).scenarios[0].name
+    A disturbance or noise series is sampled for its scenario's own horizon, so a set whose
+    experiment has one runs its lap without it, and its label says so (:func:`_quiet_label`).
+
+    Returns
+    -------
+    laps : {panel title: {label: frame}}
+    quiet : {label in ``laps``: the gain set's label} of the sets run without their
+        experiment's disturbance or noise
+    """
+    first = next((sc.name for sc in setup.scenarios if str(sc.trajectory) == "eight"), None)
+    if first is None:
+        return {}, {}
     gain_sets = [(thesis_label, THESIS_GAINS[ctrl], setup)]
     gain_sets += [(label, res[first].params["gains"], (setups or {}).get(label, setup))
                   for label, res in tuned_sets]
-    out = {}
+    out, quiet = {}, {}
     for label, gains, s in gain_sets:
-        for name, r in simulate_set(ctrl, gains, lap(s)).items():
-            out.setdefault(f"{labels.get(name, name)}, 0 … {r.log[-1, 0]:.1f} s", {})[label] = (
+        eights = [sc for sc in s.scenarios if str(sc.trajectory) == "eight"]
+        shown = _quiet_label(label, eights)
+        if shown != label:
+            quiet[shown] = label
+        lap = replace(s, scenarios=tuple(
+            replace(sc, T=math.ceil(EIGHT_PERIOD / sc.dt) * sc.dt, disturbance=None, noise=None)
+            for sc in eights))
+        for name, r in simulate_set(ctrl, gains, lap).items():
+            out.setdefault(f"{labels.get(name, name)}, 0 … {r.log[-1, 0]:.1f} s", {})[shown] = (
                 r.to_pandas())
-    return out
+    return out, quiet
+
+
+def _quiet_label(label: str, scenarios) -> str:
+    """``label`` with what its full lap leaves out of ``scenarios``: their disturbance, their
+    measurement noise, or both (``label`` itself when they have neither)."""
+    left = [what for what, on in (("disturbance", any(sc.disturbance is not None
+                                                      for sc in scenarios)),
+                                  ("measurement noise", any(sc.noise is not None
+                                                            for sc in scenarios))) if on]
+    return f"{label}, lap without its {' and '.join(left)}" if left else label
+
+
+def _quiet_caption(quiet: dict) -> str:
+    """The caption's note on the sets of :func:`_full_lap_eight` run without their signals
+    (``quiet``: {shown label: gain set's label})."""
+    return ("a disturbance or noise series is sampled for the tuning horizon only, so these "
+            "run their lap without it, as their labels say: " + "; ".join(quiet))
