@@ -84,5 +84,7 @@ def test_entries_of_columns_no_registry_knows_are_left_empty_for_the_test_to_cat
     assert entry("gains", "median").unit == "see gene"
     assert entry("controllers", "median").description.startswith("median of the runs' best")
     d = dictionary({"tracking": ["thesis_best_gains_here"],
-                    "real_robot_validation_scenarios": ["afsmc", "kanayama"]})
-    assert (d["description"] != "").all() and list(d["unit"])[1:] == ["m", "m"]
+                    "real_robot_validation_scenarios": ["afsmc final e_pos [m]",
+                                                        "kanayama diverged"]})
+    assert (d["description"] != "").all() and list(d["unit"])[1:] == ["m", ""]
+    assert entry("real_robot_validation_scenarios", "afsmc").description == ""
