@@ -95,6 +95,8 @@ _BY_TABLE = {
         **{k: ("-", f"{text} of the runs' best_fitness over the seeds ({_PENALTY})")
            for k, text in _FITNESS_STATS.items()},
         "IQR": ("-", "q75 − q25 of the runs' best_fitness"),
+        "fitness metric": ("", "the metric the row's experiment sums into its fitness, with "
+                               "its unit: compare fitness values of one metric only"),
         "thesis gains": ("-", "the same fitness of the thesis's Table 5.1/5.2 gains "
                               f"({_PENALTY}: see thesis gains diverged)",
                          "no thesis gains for this controller"),

@@ -54,13 +54,17 @@ def section_controllers(doc: Document, experiments: list[ResultSet], runs: pd.Da
     thesis_fitness : {label: (fitness, diverged)} of the thesis's gains
     """
     rows, flags = [], []
+    metric = {e.name: e.setup.config.fitness.metric for e in experiments}
     for label, sub in runs.groupby("label", sort=False):
         ctrl = sub["controller"].iloc[0]
+        m = metric[sub["_exp"].iloc[0]]
         f = sub["best_fitness"].to_numpy(dtype=float)
         div = sub["best_diverged"].to_numpy(dtype=bool)
         q25, q75 = np.quantile(f, [0.25, 0.75])
         tf, tdiv = thesis_fitness.get(label, (np.nan, False))
-        rows.append({"controller": label, "seeds": len(f), "median": float(np.median(f)),
+        rows.append({"controller": label, "seeds": len(f),
+                     "fitness metric": f"{m} [{METRIC_UNITS.get(m, '-')}]",
+                     "median": float(np.median(f)),
                      "q25": float(q25), "q75": float(q75), "IQR": float(q75 - q25),
                      "best": float(f.min()), "worst": float(f.max()),
                      "thesis gains": tf, "thesis gains diverged": bool(tdiv),
@@ -86,7 +90,12 @@ def section_controllers(doc: Document, experiments: list[ResultSet], runs: pd.Da
           "range over seeds; 'thesis gains' is the same fitness of the Table 5.1/5.2 gains. "
           f"A diverged scenario adds the penalty {pen:g}; '≥ penalty' marks a fitness that "
           f"holds it (a run behind it diverged, by the tables' diverged flags).")
-    md = df.drop(columns=["gene names", "thesis gains diverged"])  # the page: '≥ penalty'
+    if len(set(metric.values())) > 1:
+        doc.p("The experiments tune different fitness metrics, so compare the rows of one "
+              "metric only: " + "; ".join(f"{name}: {m.upper()} [{METRIC_UNITS.get(m, '-')}]"
+                                          for name, m in metric.items()) + ".")
+    md = df.drop(columns=["gene names", "thesis gains diverged",  # the page: '≥ penalty'
+                          "fitness metric"])
     for c in flags.columns:
         md[c] = [fmt_fitness(v, d) for v, d in zip(df[c], flags[c], strict=True)]
     doc.table("controllers", df, md, formats={"seeds": str, "thesis / median": na_missing})
