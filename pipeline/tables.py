@@ -224,7 +224,8 @@ _OTHER = {
     "best_fitness": ("-", "float64", "fitness of the run's best individual (weighted sum of the "
                                      "experiment's metric over its fitness scenarios; lower is "
                                      "better; ≥ the penalty, 1e12 by default, when a scenario "
-                                     "diverged)"),
+                                     "diverged); under a [final_pick], of the run's chosen "
+                                     "candidate, which need not be its best by Deb's rules"),
     "n_evaluations": ("-", "int64", "fitness evaluations the run made"),
     "generations_done": ("-", "int64", "generations completed (0 = the initial population)"),
     "wall_s": ("s", "float64", "wall time of the run"),
@@ -238,7 +239,9 @@ _OTHER = {
     "mean": ("-", "float64", "mean fitness of the population (penalties included)"),
     "std": ("-", "float64", "standard deviation of the population's fitness"),
     "max": ("-", "float64", "highest fitness of the population"),
-    "best": ("-", "float64", "best fitness found so far (the hall of fame's best)"),
+    "best": ("-", "float64", "fitness of the best individual found so far (the hall of "
+                             "fame's best; with constraints by Deb's rules, feasible first, so "
+                             "it can rise when the first feasible individual is found)"),
     "n_penalized": ("-", "int64", "individuals of the population for which some fitness "
                                   "scenario diverged"),
     "fitness": ("-", "float64", "fitness of this individual (lower is better; ≥ the penalty, "

@@ -117,7 +117,11 @@ def section_figures(doc: Document, setup: Setup, ctrl: str, thesis_runs: dict,
                                            reference_name=ref_name),
                "GA convergence: best fitness so far per generation, one line per seed (dotted "
                "on from a run's last generation: its best so far stays), median over the seeds "
-               "in black (a run that stopped earlier counted with its last best so far); one "
+               "in black (a run that stopped earlier counted with its last best so far); for "
+               "an experiment with constraints, the best by Deb's rules (feasible first), which "
+               "can rise where a run finds its first feasible individual (under a final pick "
+               "the run's chosen candidate, whose fitness the box plot and the tables show, "
+               "need not be that best); one "
                "y-axis per fitness metric, named with its unit on the axis; dashed red: the "
                "thesis's gains (Tables 5.1, 5.2) simulated here on the same fitness scenarios "
                "(not a number the thesis reports); dash-dotted purple: Kanayama's "

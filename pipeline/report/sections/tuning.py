@@ -141,14 +141,21 @@ def _operator_summary(runs: pd.DataFrame) -> str:
 def convergence_frame(experiments: list[ResultSet], runs: pd.DataFrame) -> pd.DataFrame:
     """Best-so-far fitness per generation of every run: controller (label), title, seed, gen,
     best, diverged (the best-so-far individual's flag); in the order of ``runs`` (experiment,
-    then controller)."""
+    then controller).
+
+    Without constraints the best so far is the running minimum of the population's lowest
+    fitness. With constraints it is the run's best by Deb's rules (generations.parquet's
+    ``best``: feasible first, then the lowest fitness), which ends at the run's best_fitness;
+    it can rise where a run finds its first feasible individual, since an infeasible one with
+    a lower fitness ranks below it."""
     titles = panel_titles(runs)
     frames = []
     for exp in experiments:
         g = exp.generations.drop(columns=["controller"], errors="ignore").merge(
             runs.loc[runs["_exp"] == exp.name, ["run_id", "label", "seed"]], on="run_id")
         g = g.sort_values(["run_id", "gen"])
-        g["best"] = g.groupby("run_id")["min"].cummin()
+        if not exp.setup.config.fitness.constraints:
+            g["best"] = g.groupby("run_id")["min"].cummin()
         g["diverged"] = exp.diverged(g["run_id"], g["best"])
         g["title"] = g["label"].map(titles)
         frames.append(g.rename(columns={"label": "controller"})[
