@@ -241,7 +241,8 @@ def _write(results: Path, out: Path, log, main: str | None):
         (("real robot", real_robot_section.TITLE), real_robot)) if present]
     doc.h(1, "twmr report: the thesis's AFSMC/SMC comparison, reproduced")
     doc.p(intro(results, result_sets, setup, optional))
-    headline(doc, setup, thesis_main, tuned_metrics, tuned_label, ctrl, runs, thesis_fitness)
+    headline(doc, setup, thesis_main, tuned_metrics, tuned_label, ctrl, runs, thesis_fitness,
+             {rs.name: rs.setup.config.fitness.metric for rs in result_sets})
     if runs is not None:
         section_gains(doc, runs)
     else:

@@ -261,10 +261,10 @@ def fitness_box(best: pd.DataFrame, path: Path,
     names = reference_name or {}
     groups = by_metric(best)
     titles = _titles(best)
-    sizes = [len(c) for c in groups.values()]
-    fig, axes = subplots(1, len(groups), figsize=(1.9 * sum(sizes) + 3.0 * len(groups), 4.6),
-                         squeeze=False, gridspec_kw={"width_ratios": sizes})
-    for ax, (metric, ctrls) in zip(axes[0], groups.items(), strict=True):
+    # one row per metric (side by side, ten boxes made a 5:1 strip unreadable at page width)
+    width = 1.9 * max(len(c) for c in groups.values()) + 3.0
+    fig, axes = subplots(len(groups), 1, figsize=(width, 4.6 * len(groups)), squeeze=False)
+    for ax, (metric, ctrls) in zip(axes[:, 0], groups.items(), strict=True):
         _box_axis(ax, best[best["controller"].isin(ctrls)], ctrls, titles, reference, names)
         ax.set_ylabel(f"best {metric_label(metric)}")
     fig.suptitle("Best fitness per controller over seeds (whiskers: min-max)"

@@ -7,6 +7,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from twmr_core.metrics import METRIC_UNITS
+
 from ...storage import read_meta
 from ...tables import scenario_label
 from ..divergence import quantile_diverged
@@ -81,7 +83,8 @@ def intro(results: Path, result_sets: list[ResultSet], setup: Setup,
 
 
 def headline(doc: Document, setup: Setup, thesis_runs: dict, tuned_metrics: dict | None,
-             tuned_label: str, ctrl: str, runs: pd.DataFrame | None, thesis_fitness: dict):
+             tuned_label: str, ctrl: str, runs: pd.DataFrame | None, thesis_fitness: dict,
+             metrics: dict | None = None):
     """The headline: RMS e_pos per scenario (reported, thesis gains, tuned gains), and the
     median best fitness per controller.
 
@@ -91,6 +94,7 @@ def headline(doc: Document, setup: Setup, thesis_runs: dict, tuned_metrics: dict
     tuned_metrics : {scenario: metrics.parquet row} of the best tuned run, or None
     runs : labelled runs (:func:`pipeline.report.results.labelled_runs`), or None
     thesis_fitness : {label: (fitness, diverged)} of the thesis's gains
+    metrics : {experiment: its fitness metric}; the medians of two metrics are listed apart
     """
     rows = []
     for sc in setup.scenarios:
@@ -109,14 +113,20 @@ def headline(doc: Document, setup: Setup, thesis_runs: dict, tuned_metrics: dict
     doc.parts.append(md)
     doc.headline_md = md
     if runs is not None:
-        parts = []
+        parts = {}  # {fitness metric: [text per label]}
         for label, sub in runs.groupby("label", sort=False):
             f = sub["best_fitness"].to_numpy(dtype=float)
             median = fmt_fitness(float(np.median(f)),
                                  quantile_diverged(f, sub["best_diverged"], 0.5))
             thesis = fmt_fitness(*thesis_fitness.get(label, (np.nan, False)))
-            parts.append(f"{label}: {median} (thesis gains: {thesis})")
-        doc.p("Median best fitness over seeds: " + "; ".join(parts) + ".")
+            m = (metrics or {}).get(sub["_exp"].iloc[0]) if "_exp" in sub else None
+            parts.setdefault(m, []).append(f"{label}: {median} (thesis gains: {thesis})")
+        if len(parts) == 1:
+            doc.p("Median best fitness over seeds: " + "; ".join(*parts.values()) + ".")
+        else:  # never two metrics in one list: an ITAE sum and an RMS sum do not compare
+            doc.p("Median best fitness over seeds, per fitness metric: " + " ".join(
+                f"Σ {m.upper()} [{METRIC_UNITS.get(m, '-')}]: " + "; ".join(texts) + "."
+                for m, texts in parts.items()))
 
 
 def headline_md(doc: Document) -> str:
