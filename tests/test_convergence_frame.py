@@ -34,3 +34,22 @@ def test_without_constraints_the_curve_is_the_running_minimum():
 def test_with_constraints_the_curve_is_debs_best_and_ends_at_the_runs_best():
     g = convergence_frame([_experiment(("final_e_pos <= 0.05",))], RUNS)
     assert g["best"].tolist() == [7.4, 7.4, 5.5]
+
+
+def test_the_gains_section_names_the_chosen_run_where_it_is_not_the_best(tmp_path):
+    """Section 1's 'best run' is the lowest tuning fitness; a final pick's chosen run that
+    differs from it is named beside it, so the two words never mean one run."""
+    from pipeline.report.markdown import Document
+    from pipeline.report.sections.tuning import section_gains
+    from twmr_core import GENE_NAMES
+
+    genes = {g: [1.0, 2.0] for g in GENE_NAMES["smc"]}
+    runs = pd.DataFrame({"label": ["smc (real_robot)"] * 2, "controller": ["smc"] * 2,
+                         "run_id": ["smc-s3", "smc-s4"], "seed": [3, 4],
+                         "best_fitness": [3.8, 4.6], **genes})
+    doc = Document(tmp_path)
+    section_gains(doc, runs, {"smc (real_robot)": "smc-s4"})
+    assert "smc (real_robot): smc-s4 (best run: smc-s3)" in doc.text()
+    plain = Document(tmp_path)
+    section_gains(plain, runs)
+    assert "chosen" not in plain.text()

@@ -20,6 +20,8 @@ from twmr_core import THESIS_GAINS
 
 from ..config import load_experiment
 from ..errors import UserError
+from ..robustness import load_picks
+from ..study import final_pick
 from ..tables import scenario_label
 from ..tune import summary, tune_experiment
 from .columns import write_dictionary
@@ -183,6 +185,21 @@ def _tuned_rows(result_sets: list[ResultSet]) -> list[dict]:
     return rows
 
 
+def _chosen_runs(result_sets: list[ResultSet], runs: pd.DataFrame) -> dict:
+    """{label: run_id} of the run the final pick chose, for the experiments that have one
+    (the run sections 7 and 9 use; it need not be the run with the lowest tuning fitness)."""
+    out = {}
+    for rs in result_sets:
+        picks = load_picks(rs.path)
+        if picks is None:
+            continue
+        for label, sub in runs[runs["_exp"] == rs.name].groupby("label", sort=False):
+            rid = final_pick.chosen_run(rs.setup.config, picks, sub["run_id"])
+            if rid is not None:
+                out[label] = rid
+    return out
+
+
 def _write(results: Path, out: Path, log, main: str | None):
     (out / "figures").mkdir(parents=True)
     (out / "data").mkdir()
@@ -244,7 +261,7 @@ def _write(results: Path, out: Path, log, main: str | None):
     headline(doc, setup, thesis_main, tuned_metrics, tuned_label, ctrl, runs, thesis_fitness,
              {rs.name: rs.setup.config.fitness.metric for rs in result_sets})
     if runs is not None:
-        section_gains(doc, runs)
+        section_gains(doc, runs, _chosen_runs(result_sets, runs))
     else:
         doc.h(2, "1. Gains (Tables 5.1, 5.2)")
         doc.p(f"No tune results under {results}: only the thesis's gains are shown below.")

@@ -14,8 +14,14 @@ from ..markdown import Document, fmt, fmt_fitness, int_or_dash, na_missing
 from ..results import ResultSet, best_run, panel_titles, run_metrics
 
 
-def section_gains(doc: Document, runs: pd.DataFrame):
-    """Section 1: the thesis's gains beside the GA's best gains over seeds."""
+def section_gains(doc: Document, runs: pd.DataFrame, chosen: dict | None = None):
+    """Section 1: the thesis's gains beside the GA's best gains over seeds.
+
+    Parameters
+    ----------
+    runs : labelled runs (:func:`pipeline.report.results.labelled_runs`)
+    chosen : {label: run_id} of the final pick's chosen run, for the experiments that have one
+    """
     rows = []
     for label, sub in runs.groupby("label", sort=False):
         ctrl = sub["controller"].iloc[0]
@@ -39,7 +45,16 @@ def section_gains(doc: Document, runs: pd.DataFrame):
     n = runs.groupby("label", sort=False)["seed"].nunique()
     doc.p("The thesis's gains beside the GA's best gains: median, interquartile range and "
           "range over the seeds (" + ", ".join(f"{k}: {v} seeds" for k, v in n.items())
-          + "), and the genes of the best run.")
+          + "), and the genes of the best run (the lowest tuning fitness).")
+    if chosen:
+        best_ids = {label: sub.loc[sub["best_fitness"].idxmin(), "run_id"]
+                    for label, sub in runs.groupby("label", sort=False)}
+        doc.p("Where an experiment has a final pick, the robustness and real-robot sections "
+              "use each controller's *chosen* run instead, the one the final pick chose on "
+              "held-out plants (pipeline/study/final_pick.py): " + "; ".join(
+                  f"{label}: {rid}" + (" (also the best run)" if rid == best_ids[label]
+                                       else f" (best run: {best_ids[label]})")
+                  for label, rid in chosen.items()) + ".")
     doc.table("gains", df, md)
 
 
