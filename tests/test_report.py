@@ -408,7 +408,10 @@ def test_report_text_is_the_one_before_the_split(built):
     expected = (before.replace(_OLD_PENALTY_NOTE, _NEW_PENALTY_NOTE)
                 .replace(_OLD_GA_LINE, _NEW_GA_LINE)
                 # the page now names the offset starts' heading as a multiple of π
-                .replace(", 1.571]", ", π/2]"))
+                .replace(", 1.571]", ", π/2]")
+                # section 1 says what 'best run' means (a final pick's chosen run can differ)
+                .replace("the genes of the best run.",
+                         "the genes of the best run (the lowest tuning fitness)."))
     assert _without_figures(now) == _without_figures(expected)
     assert "simulated here" in now.split("## 6. Figures")[1]
 
