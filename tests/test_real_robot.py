@@ -296,15 +296,97 @@ def test_the_contents_line_links_every_section_the_report_has(small_real_robot, 
     assert len(real) > 20 and real["description"].notna().all(), real[real.description.isna()]
 
 
-def test_verdict_names_the_most_successful_controller():
-    from pipeline.report.sections.real_robot import verdict
-
+def _verdict_inputs():
+    """A robustness table, a tuning-vs-validation table and the per-scenario table: kanayama
+    wins on robustness, afsmc on the held-out scenarios (kanayama misses two, by 7.8 mm and
+    17.6 mm)."""
     rob = pd.DataFrame({"controller": ["afsmc", "kanayama"],
                         "condition": ["saturated + disturbance"] * 2, "n": [800, 800],
                         "success_rate": [0.96, 0.995], "median_rms_e_pos": [0.70, 0.75],
-                        "median_max_abs_tau": [1e5, 2e3]})
+                        "median_max_abs_tau": [1e5, 661.0]})
     tv = pd.DataFrame({"controller": ["afsmc", "kanayama"], "set": ["validation"] * 2,
-                       "scenarios": [8, 8], "succeeded": [8, 6]})
-    assert verdict(rob, tv).startswith("**Put kanayama on this robot.**")
+                       "scenarios": [3, 3], "succeeded": [3, 1]})
+    per = pd.DataFrame({"scenario_label": ["line a", "circle b", "eight c"],
+                        "afsmc final e_pos [m]": [0.01, 0.02, 0.03],
+                        "afsmc diverged": [False] * 3,
+                        "kanayama final e_pos [m]": [0.01, 0.0578, 0.0676],
+                        "kanayama diverged": [False] * 3})
+    return rob, tv, per
+
+
+def test_verdict_names_the_most_successful_controller():
+    from pipeline.report.sections.real_robot import verdict
+
+    rob, tv, per = _verdict_inputs()
+    assert verdict(rob, tv, per, 20.45).startswith("**Put kanayama on this robot**")
     rob.loc[0, "success_rate"] = 0.995  # a tie on success: the lower RMS e_pos decides
-    assert verdict(rob, tv).startswith("**Put afsmc on this robot.**")
+    assert verdict(rob, tv, per, 20.45).startswith("**Put afsmc on this robot**")
+
+
+def test_verdict_states_its_evidence_and_the_disagreement_with_the_validation():
+    from pipeline.report.sections.real_robot import verdict
+
+    rob, tv, per = _verdict_inputs()
+    text = verdict(rob, tv, per, 20.45)
+    assert "99.5 % of its 800 perturbed runs" in text and "(afsmc: 96.0 %, 0.700 m)" in text
+    assert "661 N m (32.3 × τ_max)" in text  # 661 / 20.45
+    assert "afsmc succeeds on 3 / 3 held-out scenarios, kanayama on only 1 / 3" in text
+    assert "**The held-out validation disagrees:**" in text
+    assert "kanayama misses the 0.05 m tolerance on circle b (0.0578 m, 7.8 mm over)" in text
+    assert "eight c (0.0676 m, 17.6 mm over)" in text and "line a" not in text
+    assert "4890 × τ_max" in text  # afsmc's 1e5 N m
+    assert "chatter" not in text
+    assert "Its chosen gains chatter" in verdict(rob, tv, per, 20.45, ["kanayama"])
+    # when kanayama also wins the validation, the text says they agree
+    tv.loc[1, "succeeded"] = 3
+    per["kanayama final e_pos [m]"] = 0.01
+    text = verdict(rob, tv, per, 20.45)
+    assert "The held-out validation agrees: kanayama succeeds on 3 / 3" in text
+    assert "disagrees" not in text and "over)" not in text
+    # a diverged held-out scenario is named as such, not given a margin
+    per.loc[2, "kanayama diverged"] = True
+    tv.loc[1, "succeeded"] = 2
+    assert "eight c (diverged)" in verdict(rob, tv, per, 20.45)
+
+
+def _chatter_table(values, diverged=None):
+    """A chattering table: two scenarios, a chosen run per controller in ``values``
+    ({controller: [chattering on s1, s2]})."""
+    rows = [{"controller": c, "run": f"{c}-s1", "scenario": s, "scenario_label": s,
+             "chattering": v, "saturated share": 0.5 if c == "afsmc" else 0.25,
+             "diverged": bool(diverged and (c, s) in diverged)}
+            for c, vs in values.items() for s, v in zip(("s1", "s2"), vs, strict=True)]
+    return pd.DataFrame(rows)
+
+
+def test_chattering_names_a_controller_ten_times_rougher_than_the_smoothest():
+    from pipeline.report.sections.real_robot import chatter_text, chatterers
+
+    ch = _chatter_table({"afsmc": [534.0, 1177.0], "kanayama": [5.8, 6.7], "smc": [40.0, 60.0]})
+    assert chatterers(ch) == ["afsmc"]  # smc: 6.9 and 9.0 times kanayama's, under 10
+    text = chatter_text(ch)
+    assert "afsmc (run afsmc-s1: up to 1177 rad/s, on s2; 50.0 % of the samples" in text
+    assert "The smoothest: kanayama, at most 6.7 rad/s; smc, at most 60 rad/s." in text
+    ch.loc[ch.controller == "smc", "chattering"] = [58.0, 60.0]
+    assert chatterers(ch) == ["afsmc", "smc"]
+    # a diverged scenario neither chatters nor sets the floor
+    ch = _chatter_table({"afsmc": [534.0, 50.0], "kanayama": [0.1, 6.0]},
+                        diverged={("kanayama", "s1"), ("afsmc", "s1")})
+    assert chatterers(ch) == [] and chatter_text(ch).startswith("No chosen run chatters")
+
+
+def test_the_section_tabulates_the_chosen_runs_chattering_from_the_metrics(small_real_robot,
+                                                                          tmp_path):
+    from pipeline.report.sections.real_robot import chatter_text
+
+    results, _ = small_real_robot
+    doc = _section(results, tmp_path / "rep")
+    ch = pd.read_csv(tmp_path / "rep" / "tables" / "real_robot_chattering.csv")
+    m = pd.read_parquet(results / "real_robot" / "metrics.parquet").set_index(
+        ["run_id", "scenario"])
+    chosen = doc.tables["real_robot_validation"].run.unique()
+    assert sorted(ch.run.unique()) == sorted(chosen)
+    got = m.loc[list(zip(ch.run, ch.scenario, strict=True))]
+    np.testing.assert_array_equal(ch.chattering, got.chattering)
+    np.testing.assert_array_equal(ch["saturated share"], got.saturated_samples / got.n_samples)
+    assert chatter_text(doc.tables["real_robot_chattering"]) in doc.text()

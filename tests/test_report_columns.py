@@ -88,3 +88,39 @@ def test_entries_of_columns_no_registry_knows_are_left_empty_for_the_test_to_cat
                                                         "kanayama diverged"]})
     assert (d["description"] != "").all() and list(d["unit"])[1:] == ["m", ""]
     assert entry("real_robot_validation_scenarios", "afsmc").description == ""
+
+
+def test_fitness_feasible_and_n_entries_say_what_they_rest_on():
+    """The fitness columns of controllers.csv take their unit from its fitness metric column;
+    'feasible' of the trade-off names the constraints and divergence; the robustness 'n'
+    names the is_best run as the study marks it."""
+    for col in ("median", "q25", "q75", "best", "worst", "IQR", "thesis gains"):
+        assert entry("controllers", col).unit == "see fitness metric", col
+    assert entry("controllers", "thesis / median").unit == "-"  # a ratio
+    feas = entry("real_robot_tradeoff", "feasible").description
+    assert "fitness.constraints" in feas and "diverged point is never feasible" in feas
+    assert entry("feasibility", "feasible").description == "True if peak |τ| ≤ τ_max"
+    n = entry("robustness_x_summary", "n").description
+    assert "is_best" in n and "[final_pick]" in n and "Deb's rules" in n
+    chat = entry("real_robot_chattering", "chattering")
+    assert (chat.unit, chat.description) == (COLUMNS["chattering"].unit,
+                                             COLUMNS["chattering"].description)
+
+
+def test_the_notes_mark_diverged_values_on_the_page_and_keep_the_numbers_in_the_csv(report):
+    """§5.1's summed ITAE and §5.5's ITAE and max |τ| of a diverged run carry the report's
+    markers on the page; the CSVs keep the numbers (and the flags)."""
+    page = (report.parent / "README.md").read_text(encoding="utf-8").splitlines()
+    smc = pd.read_csv(report / "notes_smc.csv")
+    div = smc[smc["diverged"]]
+    assert len(div) and (div["ITAE"] >= 1e12).all()
+    for _, r in smc.iterrows():
+        line = next(ln for ln in page if ln.startswith(f"| {r['scenario_label']} | "
+                                                      f"{'yes' if r['diverged'] else 'no'} |"))
+        assert ("(≥ penalty)" in line) == r["diverged"] and ("(div.)" in line) == r["diverged"]
+    filt = pd.read_csv(report / "notes_filter.csv")
+    assert (filt["diverged scenarios"] > 0).any() and (filt["diverged scenarios"] == 0).any()
+    start = page.index(next(ln for ln in page if ln.startswith("| N [1/s] |")))
+    rows = page[start + 2:start + 2 + len(filt)]
+    for line, n in zip(rows, filt["diverged scenarios"], strict=True):
+        assert ("(≥ penalty)" in line) == (n > 0), line

@@ -31,7 +31,8 @@ class Entry:
     Attributes
     ----------
     unit : str — SI unit, '-' for a dimensionless number, '' for a label or flag; 'see unit'
-        when the row's ``unit`` column gives it, 'see gene' when it is the row's gene's
+        when the row's ``unit`` column gives it, 'see gene' when it is the row's gene's, 'see
+        fitness metric' when it is the unit of the row's ``fitness metric`` column
     description : str — one line ('' when the column is not registered)
     empty_means : str — what an empty cell means ('' when the column is never empty)
     """
@@ -44,6 +45,7 @@ class Entry:
 _FRACTION = "a fraction in [0, 1] (not a percentage)"
 _SUCCESS = "final_e_pos < the success tolerance (0.05 m unless the study says otherwise) and not "
 _NEVER_SETTLED = "never settled: e_pos was outside the settling band at the last sample"
+_BY_METRIC = "see fitness metric"  # the unit of a fitness: its metric's, in that column
 _PENALTY = ("lower is better; a diverged fitness scenario adds the penalty, 1e12 by default, "
             "and such a value is no tracking error")
 
@@ -92,12 +94,12 @@ _FITNESS_STATS = {"median": "median", "q25": "first quartile", "q75": "third qua
 # Columns whose meaning depends on the table, by table kind (see _kind).
 _BY_TABLE = {
     "controllers": {
-        **{k: ("-", f"{text} of the runs' best_fitness over the seeds ({_PENALTY})")
+        **{k: (_BY_METRIC, f"{text} of the runs' best_fitness over the seeds ({_PENALTY})")
            for k, text in _FITNESS_STATS.items()},
-        "IQR": ("-", "q75 − q25 of the runs' best_fitness"),
+        "IQR": (_BY_METRIC, "q75 − q25 of the runs' best_fitness"),
         "fitness metric": ("", "the metric the row's experiment sums into its fitness, with "
                                "its unit: compare fitness values of one metric only"),
-        "thesis gains": ("-", "the same fitness of the thesis's Table 5.1/5.2 gains "
+        "thesis gains": (_BY_METRIC, "the same fitness of the thesis's Table 5.1/5.2 gains "
                               f"({_PENALTY}: see thesis gains diverged)",
                          "no thesis gains for this controller"),
         "thesis gains diverged": ("", "True if a fitness scenario of the thesis's gains "
@@ -137,6 +139,13 @@ _BY_TABLE = {
         "n": ("-", "runs of the controller's chosen gains in the row: draws × scenarios"),
     },
     "real_robot_tradeoff": {
+        "feasible": ("", "True if the point meets the experiment's constraints "
+                         "(fitness.constraints, e.g. final_e_pos <= 0.05: a final e_pos of at "
+                         "most 0.05 m) and diverges on no nominal scenario; a diverged point "
+                         "is never feasible. 'population', 'chosen' and 'front' points: their "
+                         "tuning violation is 0 (every constraint met on every draw and "
+                         "scenario); 'thesis': only that it does not diverge (the tuning never "
+                         "measured its violation)"),
         "kind": ("", "'population' (a final-population member), 'chosen' (a run's chosen "
                      "gains), 'thesis' (the thesis's gains) or 'front' (the NSGA-II front)"),
         "max_abs_tau": ("N m", "largest |commanded wheel torque| over the nominal scenarios"),
@@ -156,9 +165,15 @@ _BY_TABLE = {
         "median peak |τ| commanded [N m]": ("N m", "median of max_abs_tau over the set's "
                                                    "scenarios"),
     },
+    "real_robot_chattering": {
+        "run": ("", "the chosen run's run_id"),
+        "diverged": ("", "True if the run diverged on the scenario (its chattering covers "
+                         "only the samples before)"),
+    },
     "robustness_summary": {
-        "n": ("-", "runs of the controller's chosen run under the condition: draws × "
-                   "scenarios"),
+        "n": ("-", "runs under the condition of the run the study marks is_best (the final "
+                   "pick's chosen run when the experiment has [final_pick], else the best run "
+                   "by Deb's rules on the tuning fitness): draws × scenarios"),
     },
     "tuners": {
         "evals": ("-", "evaluations spent: a checkpoint of the budget"),
@@ -172,8 +187,9 @@ _BY_TABLE = {
     DICTIONARY: {
         "table": ("", "the CSV, tables/<table>.csv"),
         "column": ("", "the column's header"),
-        "unit": ("", "SI unit; '-': dimensionless; 'see unit' / 'see gene': the row's unit "
-                     "column / the unit of the row's gene", "a label or a flag: no unit"),
+        "unit": ("", "SI unit; '-': dimensionless; 'see unit' / 'see gene' / 'see fitness "
+                     "metric': the row's unit column / the unit of the row's gene / the unit "
+                     "in the row's fitness metric column", "a label or a flag: no unit"),
         "description": ("", "what the column holds"),
         "empty_means": ("", "what an empty cell of the column means",
                         "the described column is never empty"),
@@ -250,7 +266,8 @@ Every CSV of this folder, column by column: unit, what it holds, and what an emp
 The same as a table: [{dictionary}.csv]({dictionary}.csv).
 
 - A number is written in full precision, in SI units (the unit column: '-' is dimensionless,
-  empty is a label or a flag).
+  empty is a label or a flag; 'see fitness metric': a fitness, in the unit its row's
+  `fitness metric` column gives).
 - A rate or share (`success_rate`, `diverged_rate`, `saturated share`, `pick_success`) is a
   fraction in [0, 1], not a percentage.
 - Flags are `True` / `False`. A fitness is lower-is-better; one that holds the divergence penalty

@@ -11,7 +11,7 @@ import pandas as pd
 
 from twmr_core import GENE_NAMES, THESIS_GAINS
 
-from ..markdown import Document, fmt, int_or_dash, na_missing
+from ..markdown import Document, fmt, fmt_fitness, int_or_dash, na_missing
 from ..results import ResultSet, Setup
 from ..simulations import simulate_set, spec11_itae
 from ..thesis import SPEC_11_ITAE, THESIS_ABSTRACT, THESIS_REPORTED, THESIS_TABLE_4_2, table_no
@@ -75,8 +75,11 @@ def _note_filter(doc: Document, setup: Setup):
           f"(ω channel: {rho_w:.3f}), so it is unstable. The project uses N s/(s + N) with "
           f"N = 100 1/s (Simulink's default). N → ∞ is the unfiltered difference: measured "
           f"here (N = 1e9 ≈ plain difference):")
-    doc.table("notes_filter", df, formats={"of": str, "diverged scenarios": str,
-                                           "earliest divergence [samples]": int_or_dash})
+    page = df.assign(**{"sum ITAE": [fmt_fitness(v, n > 0) for v, n in zip(
+        df["sum ITAE"], df["diverged scenarios"], strict=True)]})
+    doc.table("notes_filter", df, md=page,
+              formats={"of": str, "diverged scenarios": str,
+                       "earliest divergence [samples]": int_or_dash})
 
 
 def _note_offset(doc: Document, setup: Setup):
@@ -162,9 +165,14 @@ def _note_smc(doc: Document, setup: Setup):
           f"starts the Table 5.1 gains blow up within a few samples (a diverged run gets the "
           f"penalty ITAE {setup.options.penalty:g}). The thesis reports no SMC response, so "
           f"this cannot be checked against it; it is a finding, not a bug hidden by the "
-          f"project. 'time of stop': the last finite sample.")
-    doc.table("notes_smc", df, formats={"samples before stop": str,
-                                        "time of stop [s]": na_missing})
+          f"project. 'time of stop': the last finite sample; '(div.)': the last finite "
+          f"torque demand of a diverged run; '≥ penalty': an ITAE that is the penalty.")
+    page = df.assign(**{
+        "max |τ| [N m]": [fmt(v) + (" (div.)" if d else "")  # as section 4 marks it
+                          for v, d in zip(df["max |τ| [N m]"], df["diverged"], strict=True)],
+        "ITAE": [fmt_fitness(v, d) for v, d in zip(df["ITAE"], df["diverged"], strict=True)]})
+    doc.table("notes_smc", df, md=page, formats={"samples before stop": str,
+                                                 "time of stop [s]": na_missing})
 
 
 def _note_reported(doc: Document, setup: Setup):

@@ -172,9 +172,86 @@ def _per_scenario(validation: pd.DataFrame, chosen: pd.DataFrame) -> pd.DataFram
     return out
 
 
-def verdict(rob: pd.DataFrame | None, tv: pd.DataFrame) -> str:
+CHATTER_RATIO = 10.0  # a chosen run chatters: this many times the smoothest one's chattering
+
+
+def _chattering(chosen: pd.DataFrame, metrics: pd.DataFrame) -> pd.DataFrame:
+    """Per chosen run and nominal (tuning) scenario, from metrics.parquet: the chattering
+    metric (total variation of the angular-velocity command [rad/s]), the share of the
+    samples at which a wheel torque was at its limit, and the diverged flag."""
+    m = metrics[metrics.run_id.isin(set(chosen.run_id))]
+    m = m.set_index("run_id").loc[chosen.run_id].reset_index()
+    return pd.DataFrame({"controller": m.controller, "run": m.run_id, "scenario": m.scenario,
+                         "scenario_label": m.scenario_label,
+                         "chattering": m.chattering.astype(float),
+                         "saturated share": m.saturated_samples / m.n_samples,
+                         "diverged": m.diverged.astype(bool)})
+
+
+def chatterers(ch: pd.DataFrame) -> list[str]:
+    """The controllers whose chosen run chatters: on some scenario that it did not diverge
+    on, its chattering is at least :data:`CHATTER_RATIO` times the smallest chattering of
+    a chosen run that did not diverge there (diverged runs are left out: their metric covers
+    only the samples before the blow-up)."""
+    ok = ch[~ch.diverged]
+    floor = ok.groupby("scenario").chattering.transform("min")
+    hit = ok[ok.chattering >= CHATTER_RATIO * floor]
+    return list(dict.fromkeys(c for c in ok.controller if c in set(hit.controller)))
+
+
+def chatter_text(ch: pd.DataFrame) -> str:
+    """The sentence under the chattering table: which chosen runs chatter, by how much, and
+    how much of the time their torque sits at the limit."""
+    names = chatterers(ch)
+    rule = (f"≥ {CHATTER_RATIO:g} × the smoothest chosen run's on the same scenario, "
+            "diverged scenarios left out")
+    if not names:
+        return f"No chosen run chatters by this measure (chattering {rule})."
+    ok = ch[~ch.diverged]
+    smooth = [c for c in dict.fromkeys(ok.controller) if c not in names]
+
+    def span(v, f):
+        return f(v.min()) if v.min() == v.max() else f"{f(v.min())}–{f(v.max())}"
+
+    parts = []
+    for c in names:
+        sub = ok[ok.controller == c]
+        top = sub.loc[sub.chattering.idxmax()]
+        parts.append(f"{c} (run {top.run}: up to {fmt(top.chattering)} rad/s, on "
+                     f"{top.scenario_label}; {span(sub['saturated share'], pct)} of the samples at "
+                     "the torque limit)")
+    tail = ("" if not smooth else " The smoothest: " + "; ".join(
+        f"{c}, at most {fmt(ok[ok.controller == c].chattering.max())} rad/s" for c in smooth)
+        + ".")
+    return (f"**Chattering:** the chosen gains of {'; '.join(parts)} chatter: the total "
+            f"variation of their angular-velocity command is {rule}." + tail)
+
+
+def _misses(per: pd.DataFrame, c: str) -> list[str]:
+    """The held-out scenarios ``c``'s chosen run fails on, with the final e_pos and the margin
+    by which it misses the tolerance (or 'diverged')."""
+    out = []
+    for lab, e, d in zip(per.scenario_label, per[f"{c} final e_pos [m]"],
+                         per[f"{c} diverged"], strict=True):
+        if d:
+            out.append(f"{lab} (diverged)")
+        elif not e < SUCCESS_TOL:
+            out.append(f"{lab} ({fmt(e)} m, {1e3 * (e - SUCCESS_TOL):.1f} mm over)")
+    return out
+
+
+def _times_tau(tau: float, tau_max: float) -> str:
+    """A commanded peak [N m] and the multiple of τ_max it is."""
+    return f"{tau:.3g} N m ({fmt(tau / tau_max, 3)} × τ_max)"
+
+
+def verdict(rob: pd.DataFrame | None, tv: pd.DataFrame, per: pd.DataFrame, tau_max: float,
+            chatter: list[str] = ()) -> str:
     """Plain words from the measurements: the controller with the highest success under the
-    saturated, disturbed plant (ties: the lower median RMS e_pos), and its cost."""
+    saturated, disturbed plant (ties: the lower median RMS e_pos), what that rests on, its
+    cost as a multiple of ``tau_max`` [N m], and whether the held-out validation (``tv``, and
+    ``per`` from :func:`_per_scenario`) agrees; ``chatter`` names the chattering
+    controllers."""
     val = tv[tv.set == "validation"].set_index("controller")
     if rob is None:
         key = val.succeeded.sort_values(ascending=False)
@@ -185,17 +262,35 @@ def verdict(rob: pd.DataFrame | None, tv: pd.DataFrame) -> str:
     hard = rob[rob.condition == "saturated + disturbance"].set_index("controller")
     order = sorted(hard.index, key=lambda c: (-hard.success_rate[c], hard.median_rms_e_pos[c]))
     best = order[0]
-    parts = [f"**Put {best} on this robot.** Under |τ| ≤ τ_max with the disturbance it succeeds "
-             f"in {pct(hard.success_rate[best])} of the {int(hard.n[best])} perturbed runs, with "
-             f"a median RMS e_pos of {hard.median_rms_e_pos[best]:.3f} m, and on "
-             f"{int(val.succeeded[best])} / {int(val.scenarios[best])} held-out scenarios; it "
-             f"commands a median peak of {hard.median_max_abs_tau[best]:.3g} N m against the "
-             f"wheels' τ_max."]
+    others = "; ".join(f"{c}: {pct(hard.success_rate[c])}, {hard.median_rms_e_pos[c]:.3f} m"
+                       for c in order[1:])
+    parts = [f"**Put {best} on this robot**, by the rule of this section: the highest success "
+             f"under |τ| ≤ τ_max with the disturbance, on the tuning scenarios' perturbed "
+             f"plants (ties: the lower median RMS e_pos). {best} succeeds in "
+             f"{pct(hard.success_rate[best])} of its {int(hard.n[best])} perturbed runs with a "
+             f"median RMS e_pos of {hard.median_rms_e_pos[best]:.3f} m"
+             + (f" ({others})" if others else "") + f"; it commands a median peak of "
+             f"{_times_tau(hard.median_max_abs_tau[best], tau_max)}."
+             + (" Its chosen gains chatter (above)." if best in chatter else "")]
+    n_best, n_all = int(val.succeeded[best]), int(val.scenarios[best])
+    most = max(order, key=lambda c: val.succeeded[c])
+    miss = _misses(per, best)
+    miss_txt = (f"; {best} misses the {SUCCESS_TOL:g} m tolerance on " + ", ".join(miss)
+                if miss else "")
+    if val.succeeded[most] > n_best:
+        better = [c for c in order if val.succeeded[c] > n_best]
+        parts.append("**The held-out validation disagrees:** " + ", ".join(
+            f"{c} succeeds on {int(val.succeeded[c])} / {int(val.scenarios[c])}"
+            for c in better) + f" held-out scenarios, {best} on only {n_best} / {n_all}"
+            + miss_txt + ". The robustness success decides here; the validation favours "
+            + ", ".join(better) + ".")
+    else:
+        parts.append(f"The held-out validation agrees: {best} succeeds on {n_best} / {n_all} "
+                     f"held-out scenarios, no other controller on more{miss_txt}.")
     for c in order[1:]:
-        parts.append(f"{c}: {pct(hard.success_rate[c])} success, median RMS e_pos "
-                     f"{hard.median_rms_e_pos[c]:.3f} m, {int(val.succeeded[c])} / "
-                     f"{int(val.scenarios[c])} validation scenarios, median commanded peak "
-                     f"{hard.median_max_abs_tau[c]:.3g} N m.")
+        parts.append(f"{c}: {int(val.succeeded[c])} / {int(val.scenarios[c])} validation "
+                     f"scenarios, median commanded peak "
+                     f"{_times_tau(hard.median_max_abs_tau[c], tau_max)}.")
     return " ".join(parts)
 
 
@@ -283,4 +378,16 @@ def section_real_robot(doc, results: Path, name: str = NAME) -> None:
     doc.table("real_robot_validation_scenarios", per, md=page,
               caption="Final e_pos [m] of the chosen gains on each validation scenario "
                       "('div.': the run diverged there):")
-    doc.p(verdict(rob, tv))
+    ch = _chattering(chosen, metrics)
+    doc.table("real_robot_chattering", ch, md=ch.drop(columns="scenario_label").assign(
+        chattering=[fmt(v) + (" (div.)" if d else "") for v, d in zip(ch.chattering,
+                                                                       ch.diverged,
+                                                                       strict=True)]),
+              formats={"saturated share": pct},
+              caption="Chattering of the chosen gains on the nominal (tuning) scenarios, from "
+                      "metrics.parquet: the total variation Σ |ω_c,k − ω_c,k−1| of the "
+                      "angular-velocity command [rad/s], and the share of the samples at which "
+                      "a wheel torque was at its limit ('(div.)': the run diverged; the number "
+                      "covers the samples before):")
+    doc.p(chatter_text(ch))
+    doc.p(verdict(rob, tv, per, exp.plant.tau_max, chatterers(ch)))
