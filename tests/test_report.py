@@ -408,7 +408,15 @@ def test_report_text_is_the_one_before_the_split(built):
     expected = (before.replace(_OLD_PENALTY_NOTE, _NEW_PENALTY_NOTE)
                 .replace(_OLD_GA_LINE, _NEW_GA_LINE)
                 # the page now names the offset starts' heading as a multiple of π
-                .replace(", 1.571]", ", π/2]"))
+                .replace(", 1.571]", ", π/2]")
+                # §5.1 and §5.5 now mark the diverged values as section 4 does
+                .replace("| 4.000e+12 |", "| 4.0e+12 (≥ penalty) |")
+                .replace("| 1.196e+08 | 1.000e+12 |", "| 1.196e+08 (div.) | 1.0e+12 (≥ penalty) |")
+                .replace("| 2.537e+12 | 1.000e+12 |", "| 2.537e+12 (div.) | 1.0e+12 (≥ penalty) |")
+                .replace("'time of stop': the last finite sample.",
+                         "'time of stop': the last finite sample; '(div.)': the last finite "
+                         "torque demand of a diverged run; '≥ penalty': an ITAE that is the "
+                         "penalty."))
     assert _without_figures(now) == _without_figures(expected)
     assert "simulated here" in now.split("## 6. Figures")[1]
 
