@@ -142,10 +142,10 @@ _BY_TABLE = {
         "feasible": ("", "True if the point meets the experiment's constraints "
                          "(fitness.constraints, e.g. final_e_pos <= 0.05: a final e_pos of at "
                          "most 0.05 m) and diverges on no nominal scenario; a diverged point "
-                         "is never feasible. 'population', 'chosen' and 'front' points: their "
-                         "tuning violation is 0 (every constraint met on every draw and "
-                         "scenario); 'thesis': only that it does not diverge (the tuning never "
-                         "measured its violation)"),
+                         "is never feasible. The violation is the tuning's (0: every "
+                         "constraint met on every draw and fitness scenario); for the "
+                         "'thesis' point the report measures it on the same fitness "
+                         "scenarios"),
         "kind": ("", "'population' (a final-population member), 'chosen' (a run's chosen "
                      "gains), 'thesis' (the thesis's gains) or 'front' (the NSGA-II front)"),
         "max_abs_tau": ("N m", "largest |commanded wheel torque| over the nominal scenarios"),

@@ -23,7 +23,7 @@ from ...config import experiment_from_dict
 from ...robustness import OUT_FILE, SUCCESS_TOL, summarize
 from ...study import final_pick
 from ...study.constraints import deb_key
-from ...study.objective import nominal_scenarios
+from ...study.objective import fitness_scenarios, nominal_scenarios, violation
 from ...tableset import read_tables, table_meta
 from ..figures.real_robot import tradeoff
 from ..markdown import fmt, pct
@@ -82,6 +82,13 @@ def _choice_text(exp, picks) -> str:
             f"e_pos < {sel.success_tol:g} m), and each controller's run by the same rule")
 
 
+def _feasible(exp, controller: str, genes: np.ndarray) -> np.ndarray:
+    """Whether each gain vector meets the experiment's constraints (Deb's violation 0) on its
+    fitness scenarios, as a tuned individual is judged."""
+    met = evaluate_batch(controller, genes, fitness_scenarios(exp), exp.nominal, exp.options)
+    return violation(exp, met) <= 0
+
+
 def _points(exp, runs: pd.DataFrame, pareto: pd.DataFrame,
             front: pd.DataFrame | None = None) -> pd.DataFrame:
     """Commanded peak |τ| and summed RMS e_pos of every final-population member, each run's
@@ -109,7 +116,8 @@ def _points(exp, runs: pd.DataFrame, pareto: pd.DataFrame,
         sub = runs[runs.controller == c]
         add(c, "chosen", sub[names].to_numpy(float), (sub.violation <= 0).to_numpy())
         if c in THESIS_GAINS:
-            add(c, "thesis", np.array([THESIS_GAINS[c]]), [True])
+            thesis = np.array([THESIS_GAINS[c]])
+            add(c, "thesis", thesis, _feasible(exp, c, thesis))
         if front is not None:
             fr = front[(front.controller == c) & (front["rank"] == 0) & front.feasible]
             add(c, "front", fr[names].to_numpy(float), fr.feasible.to_numpy())

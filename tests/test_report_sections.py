@@ -1,5 +1,6 @@
-"""The report's best-so-far curve (report section 6, ga_convergence.png): the running minimum of
-the population's lowest fitness without constraints, the run's best by Deb's rules with them."""
+"""Report sections judged on small inputs: the best-so-far curve of ga_convergence.png (the
+running minimum without constraints, the run's best by Deb's rules with them), section 1's
+best and chosen runs, and the real-robot trade-off's thesis point."""
 
 from __future__ import annotations
 
@@ -53,3 +54,21 @@ def test_the_gains_section_names_the_chosen_run_where_it_is_not_the_best(tmp_pat
     plain = Document(tmp_path)
     section_gains(plain, runs)
     assert "chosen" not in plain.text()
+
+
+def test_the_thesis_point_is_judged_by_the_experiments_constraints():
+    """The trade-off's thesis point is feasible only if it meets the constraints on the fitness
+    scenarios, as a tuned individual is judged (not merely because it does not diverge)."""
+    from pipeline.config import experiment_from_dict
+    from pipeline.report.sections.real_robot import _feasible
+    from twmr_core import THESIS_GAINS
+
+    base = {"name": "t", "controllers": ["afsmc"],
+            "scenarios": [{"trajectory": "line", "q0": [0, 0, 0], "T": 0.3}]}
+    loose = experiment_from_dict({**base, "fitness": {"constraints": ["final_e_pos <= 10"]}},
+                                 "t.toml")
+    tight = experiment_from_dict({**base, "fitness": {"constraints": ["final_e_pos <= 1e-9"]}},
+                                 "t.toml")
+    genes = np.array([THESIS_GAINS["afsmc"]])
+    assert _feasible(loose, "afsmc", genes).tolist() == [True]
+    assert _feasible(tight, "afsmc", genes).tolist() == [False]
