@@ -20,20 +20,17 @@ How it is fast
   headings as the sample heading rotated by the small angle h k_omega; sin, cos and exp are
   branch-free polynomials (:mod:`.libm`) within about one ulp of libm, so that they vectorise.
 - Divisions by run constants become products with a reciprocal. No allocation, Python object or
-  exception in the step loop; all kernels are ``nogil`` (threads split a population).
-- ``fastmath={"contract"}`` only (FMA fusion; no reassociation, IEEE NaN and inf), except in
-  ``_control``: there LLVM fused differently in a process that compiled the kernel than in one
-  that loaded it from Numba's cache (docs/research/kernel_history.md);
-  ``tests/test_fast.py::test_cold_and_cached_compiles_agree`` guards this.
+  exception in the step loop; every kernel is ``nogil``.
+- ``fastmath={"contract"}`` only (FMA fusion; IEEE NaN and inf), except in ``_control``, where
+  a compiling and a cache-loading process fused differently (docs/research/kernel_history.md).
 
 Each step runs the kinematic law (one per controller), ``_control`` (NPID, computed torque,
-limits, metrics) and ``_rk4`` over the block. A lane whose RK4 stage rotation |h k_omega|
-exceeds ``D_LIM`` (|omega| beyond about 785 rad/s at dt = 1 ms) redoes that step with
-``_sincos`` of the stage headings. A lane whose heading leaves the range of the reduction
-(|theta| > ``TH_LIM`` = 1.6e6 rad) is dropped and its run redone with ``reference._run``. A
-diverged lane is finished at once, as the reference stops, then idles on a benign state. The
-settling time is tracked online (``blocks._finish``): no time series is stored. :mod:`.blocks`
-drives these loops over a block and a batch.
+limits, metrics) and ``_rk4`` over the block (:mod:`.blocks` drives them). A lane whose RK4
+stage rotation |h k_omega| exceeds ``D_LIM`` (|omega| beyond about 785 rad/s at dt = 1 ms)
+redoes that step with ``_sincos`` of the stage headings; one whose heading leaves the range of
+the reduction (|theta| > ``TH_LIM`` = 1.6e6 rad) is redone with ``reference._run``. A diverged
+lane is finished at once, as the reference stops, then idles on a benign state. The settling
+time is tracked online (``blocks._finish``): no time series is stored.
 
 Results agree with the reference to rounding (1e-11 relative or better) where the run is
 well-conditioned; where it is chaotic, a one-ulp change moves the metrics by more than that.
@@ -90,15 +87,13 @@ from .libm import D_LIM, FASTMATH, TH_LIM, _exp, _kcos, _ksin, _sincos
 TWO_PI = 2.0 * math.pi
 _FM = FASTMATH  # FMA contraction only: no reassociation, IEEE NaN and inf kept
 # ... but not in _control, where LLVM contracted differently in a compiling and a cache-loading
-# process (bisected over every kernel)
+# process (bisected; tests/test_fast.py::test_cold_and_cached_compiles_agree)
 _FM_CONTROL = False
 INV_TWO_PI = 1.0 / TWO_PI
-# njit options of the functions only other kernels call: no CPython or C wrapper (compile time;
-# the functions are the same). Such a function cannot be called from Python.
+# njit options of the functions only other kernels call: no CPython or C wrapper (compile time)
 IN_KERNEL = {"no_cpython_wrapper": True, "no_cfunc_wrapper": True}
-# model.plant_rates compiled once with the loops' flags, for LLVM to inline into them; its only
-# compiled variant, so no other variant shares its cache entries (NUMBA_DISABLE_JIT leaves the
-# plain function, without py_func)
+# model.plant_rates compiled once with the loops' flags, for LLVM to inline into them: its only
+# compiled variant, so none shares its cache entries (NUMBA_DISABLE_JIT: no py_func)
 plant_rates = njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, **IN_KERNEL)(
     getattr(_plant_rates_ir, "py_func", _plant_rates_ir))
 
@@ -113,10 +108,11 @@ BLOCK = 32  # individuals per SIMD block (a multiple of the vector width)
 W_B1 = 29          # beta_1j, j = 0..6
 W_B2 = 36          # beta_2j
 # W_SR, W_SL: the wheels' torque-limit directions; W_CV, W_CW: the command limits' (SPEC §5);
-# W_GV, W_GW: the NPID gains; W_SS2 .. W_IDEN: what the AFSMC law's first loop leaves its second
-(W_C, W_S, W_EX, W_EY, W_ETH, W_XE, W_YE, W_VC, W_WC, W_FIXK, W_FIXP, W_DEAD, W_TA,
- W_TB, W_SR, W_SL, W_CV, W_CW, W_GV, W_GW, W_SS2, W_VEQ, W_A2, W_IDEN) = range(43, 67)
-NW = 67
+# W_GV, W_GW: the NPID gains; W_SS2 .. W_IDEN: what the AFSMC law's first loop leaves the
+# others; W_UV, W_UW: the commanded accelerations
+(W_C, W_S, W_EX, W_EY, W_ETH, W_XE, W_YE, W_VC, W_WC, W_FIXK, W_FIXP, W_DEAD, W_TA, W_TB, W_SR,
+ W_SL, W_CV, W_CW, W_GV, W_GW, W_SS2, W_VEQ, W_A2, W_IDEN, W_UV, W_UW) = range(43, 69)
+NW = 69
 # Rows of the lane gain buffer: the N_GAINS slots of the kernel gain vector (params.G_*), then
 # lambda1^2, 1/lambda1 and the back-calculation factors 1/(aw_tt ki1), 1/(aw_tt ki2).
 G_L1SQ, G_INVL1, G_BC1, G_BC2 = range(N_GAINS, N_GAINS + 4)
@@ -139,9 +135,8 @@ _HUGE = 1e300
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, **IN_KERNEL)
 def _tri(x, a, c, inv_ba, inv_cb):
     """Triangular membership (4.50) with feet a, c: max(0, min((x - a)/(b - a), (c - x)/(c - b),
-    1)). An infinite foot is stored as a huge finite one with a huge slope, so that its side is
-    +inf and the shoulder is 1 beyond the peak (NB: 1 for x <= b; PB: 1 for x >= b), as
-    ``controllers.triangle``."""
+    1)). An infinite foot is a huge finite one with a huge slope, so that its side is +inf and
+    the shoulder 1 beyond the peak (NB: 1 for x <= b; PB: 1 for x >= b), as controllers.triangle."""
     up = (x - a) * inv_ba
     down = (c - x) * inv_cb
     mu = up if up < down else down
@@ -165,9 +160,9 @@ def _exp_control(x):
 
 
 # The helpers below are inlined into the SIMD loops and take and return scalars only (an array
-# argument defeats the loop vectoriser). Most are compiled once and LLVM inlines them (Numba's
-# IR inlining re-types the callee at every site: compile time). _errors stays IR-inlined (LLVM
-# inlining it moved FMA contractions), as does _rk4_math (two literal variants, too large).
+# argument defeats the loop vectoriser). Most are compiled once and LLVM inlines them (IR inlining
+# re-types the callee at every site: compile time). _errors stays IR-inlined (LLVM inlining it
+# moved FMA contractions), as does _rk4_math (two literal variants, too large).
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
@@ -234,9 +229,10 @@ def _fuzzy(x, dtg, b0, b1, b2, b3, b4, b5, b6, m0, m1, m2, m3, m4, m5, m6):
 def _law_afsmc(mi, mo, gb, fz, cp, rs):
     """SPEC §7 steps 1-2 for every lane, AFSMC: velocity command into rows W_VC, W_WC.
 
-    Two loops: errors and sliding variables, then the fuzzy compensation and the law. sigma*_2,
-    v_eq and a2 cross in rows (they end in an addition); sigma*_1 = -lambda1^2 x_e and omega_eq
-    = a2 / den end in a product that may fuse into their use, so the second loop forms them.
+    Three loops: errors and sliding variables, then the fuzzy compensation and the law of v,
+    then of omega. sigma*_2, v_eq and a2 cross in rows (they end in an addition); sigma*_1 =
+    -lambda1^2 x_e and omega_eq = a2 / den end in a product that may fuse into their use, so
+    the loop that uses them forms them.
 
     Returns the number of lanes whose heading is beyond the range of ``_sincos``.
     """
@@ -269,7 +265,6 @@ def _law_afsmc(mi, mo, gb, fz, cp, rs):
         mo[W_GUARD * B + i] = mi[W_GUARD * B + i] + gfire
     for i in range(B):
         ss1 = -gb[G_L1SQ * B + i] * mo[W_XE * B + i]
-        ss2 = mo[W_SS2 * B + i]
         f1, n0, n1, n2, n3, n4, n5, n6 = _fuzzy(
             ss1, dtg1,
             mi[(W_B1 + 0) * B + i], mi[(W_B1 + 1) * B + i], mi[(W_B1 + 2) * B + i],
@@ -289,6 +284,9 @@ def _law_afsmc(mi, mo, gb, fz, cp, rs):
         mo[(W_B1 + 4) * B + i] = n4
         mo[(W_B1 + 5) * B + i] = n5
         mo[(W_B1 + 6) * B + i] = n6
+        mo[W_VC * B + i] = afsmc_law(mo[W_VEQ * B + i], f1, gb[G_K1 * B + i], ss1)
+    for i in range(B):
+        ss2 = mo[W_SS2 * B + i]
         f2, n0, n1, n2, n3, n4, n5, n6 = _fuzzy(
             ss2, dtg2,
             mi[(W_B2 + 0) * B + i], mi[(W_B2 + 1) * B + i], mi[(W_B2 + 2) * B + i],
@@ -309,7 +307,6 @@ def _law_afsmc(mi, mo, gb, fz, cp, rs):
         mo[(W_B2 + 5) * B + i] = n5
         mo[(W_B2 + 6) * B + i] = n6
         w_eq = mo[W_A2 * B + i] * mo[W_IDEN * B + i]
-        mo[W_VC * B + i] = afsmc_law(mo[W_VEQ * B + i], f1, gb[G_K1 * B + i], ss1)
         mo[W_WC * B + i] = afsmc_law(w_eq, f2, gb[G_K2 * B + i], ss2)
     return nfix
 
@@ -379,9 +376,9 @@ def _control(mi, mo, gb, cp, k, t):
     """SPEC §7 steps 3-5 for every lane: NPID, computed torque, limits, metrics.
 
     Reads the state from ``mi`` and this step's rows from ``mo``; leaves the held wheel-torque
-    sum and difference terms of the plant in rows W_TA, W_TB for ``_rk4``. Three loops (the
-    NPID gains, the control, the error metrics): without contraction here, any split keeps the
-    operations, and the short loops overlap across lanes.
+    sum and difference terms of the plant in rows W_TA, W_TB for ``_rk4``. Short loops (each
+    NPID gain, each NPID channel, the torques, the error metrics): without contraction here,
+    any split keeps the operations, and short loops overlap across lanes.
     """
     B = BLOCK
     dt = cp[CP_DT]
@@ -394,29 +391,36 @@ def _control(mi, mo, gb, cp, k, t):
     # the NPID gains g(ev), g(ew): the exponentials' long chains, overlapped across lanes
     for i in range(B):
         ev = mo[W_VC * B + i] - mi[W_V * B + i]
-        ew = mo[W_WC * B + i] - mi[W_W * B + i]
         mo[W_GV * B + i] = _exp_control(npid_exponent(ev, inv_2d2, True))
+    for i in range(B):
+        ew = mo[W_WC * B + i] - mi[W_W * B + i]
         mo[W_GW * B + i] = _exp_control(npid_exponent(ew, inv_2d2, True))
+    # 3. NPID on the velocity errors, filtered derivative N s / (s + N): one loop per channel
+    for i in range(B):
+        ev = mo[W_VC * B + i] - mi[W_V * B + i]
+        evp = ev if first else mi[W_EVP * B + i]
+        iv, dv = npid_update(ev, evp, mi[W_IV * B + i], mi[W_DV * B + i], mo[W_GV * B + i], dt,
+                             nf, inv_fd, True)
+        mo[W_IV * B + i] = iv
+        mo[W_DV * B + i] = dv
+        mo[W_EVP * B + i] = ev
+        mo[W_UV * B + i] = pid_output(gb[G_KP1 * B + i], gb[G_KI1 * B + i], gb[G_KD1 * B + i],
+                                      ev, iv, dv)
+    for i in range(B):
+        ew = mo[W_WC * B + i] - mi[W_W * B + i]
+        ewp = ew if first else mi[W_EWP * B + i]
+        iw, dw = npid_update(ew, ewp, mi[W_IW * B + i], mi[W_DW * B + i], mo[W_GW * B + i], dt,
+                             nf, inv_fd, True)
+        mo[W_IW * B + i] = iw
+        mo[W_DW * B + i] = dw
+        mo[W_EWP * B + i] = ew
+        mo[W_UW * B + i] = pid_output(gb[G_KP2 * B + i], gb[G_KI2 * B + i], gb[G_KD2 * B + i],
+                                      ew, iw, dw)
     for i in range(B):
         v = mi[W_V * B + i]
         w = mi[W_W * B + i]
-        v_c = mo[W_VC * B + i]
-        w_c = mo[W_WC * B + i]
-        # 3. NPID on the velocity errors, filtered derivative N s / (s + N)
-        ev = v_c - v
-        ew = w_c - w
-        evp = ev if first else mi[W_EVP * B + i]
-        ewp = ew if first else mi[W_EWP * B + i]
-        iv_old = mi[W_IV * B + i]
-        iw_old = mi[W_IW * B + i]
-        iv, dv = npid_update(ev, evp, iv_old, mi[W_DV * B + i], mo[W_GV * B + i], dt, nf,
-                             inv_fd, True)
-        iw, dw = npid_update(ew, ewp, iw_old, mi[W_DW * B + i], mo[W_GW * B + i], dt, nf,
-                             inv_fd, True)
-        ki1 = gb[G_KI1 * B + i]
-        ki2 = gb[G_KI2 * B + i]
-        u_v = pid_output(gb[G_KP1 * B + i], ki1, gb[G_KD1 * B + i], ev, iv, dv)
-        u_w = pid_output(gb[G_KP2 * B + i], ki2, gb[G_KD2 * B + i], ew, iw, dw)
+        u_v = mo[W_UV * B + i]
+        u_w = mo[W_UW * B + i]
         # 4. computed torque on the nominal model, then the torque limit (tmax = inf if off)
         tr_c, tl_c = torque_from_accel(u_v, u_w, v, w, m_n, i_n, md_n, r_n, rl_n)
         lim_r = abs(tr_c) > tmax
@@ -429,16 +433,12 @@ def _control(mi, mo, gb, cp, k, t):
         if aw != AW_NONE:
             uv_eff, uw_eff = accel_from_torque(tr, tl, v, w, inv_mn, inv_in, md_n, inv_rn, l_n,
                                                True)
-            iv = anti_windup(aw, limited, iv, iv_old, u_v, uv_eff, ev, ki1, dt,
-                             gb[G_BC1 * B + i], True)
-            iw = anti_windup(aw, limited, iw, iw_old, u_w, uw_eff, ew, ki2, dt,
-                             gb[G_BC2 * B + i], True)
-        mo[W_IV * B + i] = iv
-        mo[W_IW * B + i] = iw
-        mo[W_DV * B + i] = dv
-        mo[W_DW * B + i] = dw
-        mo[W_EVP * B + i] = ev
-        mo[W_EWP * B + i] = ew
+            mo[W_IV * B + i] = anti_windup(aw, limited, mo[W_IV * B + i], mi[W_IV * B + i], u_v,
+                                           uv_eff, mo[W_EVP * B + i], gb[G_KI1 * B + i], dt,
+                                           gb[G_BC1 * B + i], True)
+            mo[W_IW * B + i] = anti_windup(aw, limited, mo[W_IW * B + i], mi[W_IW * B + i], u_w,
+                                           uw_eff, mo[W_EWP * B + i], gb[G_KI2 * B + i], dt,
+                                           gb[G_BC2 * B + i], True)
         mo[W_NSAT * B + i] = mi[W_NSAT * B + i] + (1.0 if limited else 0.0)
         atau = max(abs(tr_c), abs(tl_c))
         mt = mi[W_MAXTAU * B + i]
