@@ -107,10 +107,7 @@ def test_saturation_and_anti_windup(anti_windup):
     # the limit is really active in the runs compared (with back-calculation, the thesis gains
     # chatter chaotically at the limit: 1 ulp moves the reference's ITAE by 3 %)
     assert (plain[..., IDX["saturated_samples"]][good] > 100).sum() >= 20
-    # at the limit the clamp's on/off switching amplifies the per-step ulp differences of the
-    # polynomial sin/cos/exp a little more than a gain nudge does: the worst well-conditioned
-    # value (final e_pos of one clamp run) agrees to 1.2e-9
-    assert_agree(fast_out[good][:, None], plain[good][:, None], rtol=2e-9)
+    assert_agree(fast_out[good][:, None], plain[good][:, None])
 
 
 @pytest.mark.parametrize("controller,anti_windup", [("smc", "clamp"), ("smc", "backcalc"),
@@ -128,7 +125,7 @@ def test_saturation_and_anti_windup_smc_and_kanayama(controller, anti_windup):
     assert (plain[..., IDX["saturated_samples"]][good] > 100).sum() >= 10
     no_aw = evaluate_batch(controller, gains, THESIS_SCENARIOS, kernel="plain", nominal=plant)
     assert (no_aw[..., IDX["itae"]] != plain[..., IDX["itae"]]).sum() >= 10
-    assert_agree(fast_out[good][:, None], plain[good][:, None], rtol=2e-9)
+    assert_agree(fast_out[good][:, None], plain[good][:, None])
 
 
 def test_disturbance_plant_mismatch_and_other_horizons():

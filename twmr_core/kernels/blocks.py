@@ -14,6 +14,10 @@ for the reference batch kernel).
 ``_fast_batch`` (one call site each, no fastmath anywhere here, so the same IEEE operations):
 each would otherwise be a library of its own, optimised and code-generated with every loop it
 links, and then again inside ``_fast_batch``.
+
+Numba keys the cache entry of ``_fast_batch`` by this file alone, yet the entry holds the loops
+of :mod:`.fast`, :mod:`.libm` and :mod:`.limits` that it links: a commit that changes those
+loops changes this file too, or a process with an older cache goes on loading the old loops.
 """
 
 from __future__ import annotations

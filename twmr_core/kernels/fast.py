@@ -13,9 +13,9 @@ How it is fast
   lanes with a constant trip count, so that LLVM emits SIMD code across individuals. The
   reference samples (``refs``, with cos/sin of theta_r) are shared by the population.
 - Short loops. The step is latency-bound (exponentials, sine and cosine, divisions in one
-  chain), so a long chain is split into loops of its own, passing values through scratch rows:
-  the CPU then overlaps the chains of several lanes. Only values no FMA contraction reaches
-  into cross a split, so the operations are those of the single loop.
+  chain), so it is split into loops passing values through scratch rows, which the CPU overlaps
+  across lanes; where no value an FMA contraction reaches crosses, a split keeps the operations
+  (the AFSMC law's errors / sliding split moves one). The fuzzy sums are trees.
 - One sine/cosine pair per step: cos/sin(theta_e) by the difference identity, the RK4 stage
   headings as the sample heading rotated by the small angle h k_omega; sin, cos and exp are
   branch-free polynomials (:mod:`.libm`) within about one ulp of libm, so that they vectorise.
@@ -109,10 +109,11 @@ W_B1 = 29          # beta_1j, j = 0..6
 W_B2 = 36          # beta_2j
 # W_SR, W_SL: the wheels' torque-limit directions; W_CV, W_CW: the command limits' (SPEC §5);
 # W_GV, W_GW: the NPID gains; W_SS2 .. W_IDEN: what the AFSMC law's first loop leaves the
-# others; W_UV, W_UW: the commanded accelerations
-(W_C, W_S, W_EX, W_EY, W_ETH, W_XE, W_YE, W_VC, W_WC, W_FIXK, W_FIXP, W_DEAD, W_TA, W_TB, W_SR,
- W_SL, W_CV, W_CW, W_GV, W_GW, W_SS2, W_VEQ, W_A2, W_IDEN, W_UV, W_UW) = range(43, 69)
-NW = 69
+# others; W_UV, W_UW: the commanded accelerations; W_CE, W_SE: cos, sin theta_e
+(W_C, W_S, W_EX, W_EY, W_ETH, W_XE, W_YE, W_VC, W_WC, W_FIXK, W_FIXP, W_DEAD, W_TA, W_TB,
+ W_SR, W_SL, W_CV, W_CW, W_GV, W_GW, W_SS2, W_VEQ, W_A2, W_IDEN, W_UV, W_UW,
+ W_CE, W_SE) = range(43, 71)
+NW = 71
 # Rows of the lane gain buffer: the N_GAINS slots of the kernel gain vector (params.G_*), then
 # lambda1^2, 1/lambda1 and the back-calculation factors 1/(aw_tt ki1), 1/(aw_tt ki2).
 G_L1SQ, G_INVL1, G_BC1, G_BC2 = range(N_GAINS, N_GAINS + 4)
@@ -154,8 +155,7 @@ def _exp_fm(x):
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM_CONTROL, forceinline=True,
       **IN_KERNEL)
 def _exp_control(x):
-    """libm._exp with _control's flags (no contraction), as ``_exp_fm``: a function of its own,
-    since Numba's cache keys an entry by the Python function and signature, not the flags."""
+    """libm._exp without contraction: a function of its own (the cache keys by function)."""
     return _exp(x)
 
 
@@ -200,21 +200,16 @@ def _sliding(lam1, lam2, lam3, l1sq, inv_l1, x_e, y_e, e_th, cos_e, sin_e, v_r, 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, **IN_KERNEL)
 def _fuzzy(x, dtg, b0, b1, b2, b3, b4, b5, b6, m0, m1, m2, m3, m4, m5, m6):
     """f_hat = sum_j beta_j phi_j from the current beta and memberships mu_j of x, then the
-    adaptation beta_j += dtg x phi_j of (4.36). Returns f_hat and the seven new beta_j."""
-    tot = m0 + m1 + m2 + m3 + m4 + m5 + m6
+    adaptation beta_j += dtg x phi_j of (4.36). Returns f_hat and the seven new beta_j.
+
+    phi_j = mu_j / sum mu: f_hat is formed as (sum_j beta_j mu_j) / sum mu, both sums as trees,
+    so that the division overlaps the weighted sum instead of heading a chain of seven."""
+    tot = ((m0 + m1) + (m2 + m3)) + ((m4 + m5) + m6)
     inv = 1.0 / tot if tot > 0.0 else 0.0
-    p0, p1, p2, p3 = m0 * inv, m1 * inv, m2 * inv, m3 * inv
-    p4, p5, p6 = m4 * inv, m5 * inv, m6 * inv
-    f = 0.0 + b0 * p0
-    f = f + b1 * p1
-    f = f + b2 * p2
-    f = f + b3 * p3
-    f = f + b4 * p4
-    f = f + b5 * p5
-    f = f + b6 * p6
-    c = dtg * x
-    return (f, b0 + c * p0, b1 + c * p1, b2 + c * p2, b3 + c * p3, b4 + c * p4, b5 + c * p5,
-            b6 + c * p6)
+    num = ((b0 * m0 + b1 * m1) + (b2 * m2 + b3 * m3)) + ((b4 * m4 + b5 * m5) + b6 * m6)
+    c = dtg * x * inv
+    return (num * inv, b0 + c * m0, b1 + c * m1, b2 + c * m2, b3 + c * m3, b4 + c * m4,
+            b5 + c * m5, b6 + c * m6)
 
 
 # --------------------------------------------------------------------------------------------
@@ -229,8 +224,8 @@ def _fuzzy(x, dtg, b0, b1, b2, b3, b4, b5, b6, m0, m1, m2, m3, m4, m5, m6):
 def _law_afsmc(mi, mo, gb, fz, cp, rs):
     """SPEC §7 steps 1-2 for every lane, AFSMC: velocity command into rows W_VC, W_WC.
 
-    Three loops: errors and sliding variables, then the fuzzy compensation and the law of v,
-    then of omega. sigma*_2, v_eq and a2 cross in rows (they end in an addition); sigma*_1 =
+    Four loops: errors, sliding variables, then the fuzzy compensation and the law of v, then
+    of omega. sigma*_2, v_eq and a2 cross in rows (they end in an addition); sigma*_1 =
     -lambda1^2 x_e and omega_eq = a2 / den end in a product that may fuse into their use, so
     the loop that uses them forms them.
 
@@ -247,14 +242,6 @@ def _law_afsmc(mi, mo, gb, fz, cp, rs):
         nfix += 1 if big else 0
         e_x, e_y, e_th, c, s, x_e, y_e, cos_e, sin_e = _errors(
             x_r, y_r, th_r, cr, sr, mi[W_X * B + i], mi[W_Y * B + i], th)
-        den, ss1, ss2, a1, a2, gfire = sliding_terms(
-            gb[G_LAM1 * B + i], gb[G_L1SQ * B + i], gb[G_LAM2 * B + i], gb[G_LAM3 * B + i],
-            x_e, y_e, e_th, cos_e, sin_e, v_r, w_r, den_eps)
-        inv_den = 1.0 / den
-        mo[W_VEQ * B + i] = a1 * gb[G_INVL1 * B + i] + (y_e * inv_den) * a2
-        mo[W_SS2 * B + i] = ss2
-        mo[W_A2 * B + i] = a2
-        mo[W_IDEN * B + i] = inv_den
         mo[W_C * B + i] = c
         mo[W_S * B + i] = s
         mo[W_EX * B + i] = e_x
@@ -262,6 +249,19 @@ def _law_afsmc(mi, mo, gb, fz, cp, rs):
         mo[W_ETH * B + i] = e_th
         mo[W_XE * B + i] = x_e
         mo[W_YE * B + i] = y_e
+        mo[W_CE * B + i] = cos_e
+        mo[W_SE * B + i] = sin_e
+    for i in range(B):
+        x_e = mo[W_XE * B + i]
+        y_e = mo[W_YE * B + i]
+        den, ss1, ss2, a1, a2, gfire = sliding_terms(
+            gb[G_LAM1 * B + i], gb[G_L1SQ * B + i], gb[G_LAM2 * B + i], gb[G_LAM3 * B + i],
+            x_e, y_e, mo[W_ETH * B + i], mo[W_CE * B + i], mo[W_SE * B + i], v_r, w_r, den_eps)
+        inv_den = 1.0 / den
+        mo[W_VEQ * B + i] = a1 * gb[G_INVL1 * B + i] + (y_e * inv_den) * a2
+        mo[W_SS2 * B + i] = ss2
+        mo[W_A2 * B + i] = a2
+        mo[W_IDEN * B + i] = inv_den
         mo[W_GUARD * B + i] = mi[W_GUARD * B + i] + gfire
     for i in range(B):
         ss1 = -gb[G_L1SQ * B + i] * mo[W_XE * B + i]

@@ -100,25 +100,24 @@ def _sincos(x):
 # which LLVM then inlines by force)
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=FASTMATH, inline="always")
 def _exp(x):
-    """exp x, branch-free: Cody-Waite reduction, degree-13 Taylor polynomial, 2^k from its bits."""
+    """exp x, branch-free: Cody-Waite reduction, degree-13 Taylor polynomial (Estrin), 2^k from
+    its bits."""
     xc = x if x > -746.0 else -746.0  # also maps NaN to a safe table index
     xc = xc if xc < 710.0 else 710.0
     k = np.floor(xc * LOG2E + 0.5)
     r = (xc - k * LN2_HI) - k * LN2_LO
-    p = 1.0 / 6227020800.0
-    p = 1.0 / 479001600.0 + r * p
-    p = 1.0 / 39916800.0 + r * p
-    p = 1.0 / 3628800.0 + r * p
-    p = 1.0 / 362880.0 + r * p
-    p = 1.0 / 40320.0 + r * p
-    p = 1.0 / 5040.0 + r * p
-    p = 1.0 / 720.0 + r * p
-    p = 1.0 / 120.0 + r * p
-    p = 1.0 / 24.0 + r * p
-    p = 1.0 / 6.0 + r * p
-    p = 0.5 + r * p
-    p = 1.0 + r * p
-    p = 1.0 + r * p
+    # the Taylor polynomial 1 + r + r^2 q(r), q of degree 11 by Estrin's scheme: a dependent
+    # chain of 6 multiply-adds instead of Horner's 13 (the step loops are latency-bound)
+    r2 = r * r
+    r4 = r2 * r2
+    q0 = 1.0 / 2.0 + r * (1.0 / 6.0)
+    q1 = 1.0 / 24.0 + r * (1.0 / 120.0)
+    q2 = 1.0 / 720.0 + r * (1.0 / 5040.0)
+    q3 = 1.0 / 40320.0 + r * (1.0 / 362880.0)
+    q4 = 1.0 / 3628800.0 + r * (1.0 / 39916800.0)
+    q5 = 1.0 / 479001600.0 + r * (1.0 / 6227020800.0)
+    q = (q0 + r2 * q1) + r4 * ((q2 + r2 * q3) + r4 * (q4 + r2 * q5))
+    p = 1.0 + (r + r2 * q)
     # 2^k; near the ends of the range scale in two steps, so that p 2^k may be subnormal or
     # close to the largest double without a spurious 0 or inf (k is in -1076 .. 1024 after the
     # clamp, so kk stays a normal exponent)
