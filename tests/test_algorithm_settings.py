@@ -69,6 +69,15 @@ def test_minimize_with_the_experiments_algorithm_uses_its_section():
     assert a.X.shape == c.X.shape and not np.array_equal(a.X, c.X)
 
 
+def test_the_constraint_keys_hash_only_when_they_leave_their_defaults():
+    searched = _cfg(jade={"popsize": 6})
+    assert "constraint_rule" not in searched.to_dict()["jade"]
+    assert _cfg(jade={"popsize": 6, "constraint_rule": "deb"}) == searched
+    eps = _cfg(jade={"popsize": 6, "constraint_rule": "epsilon", "eps_generations": 9})
+    assert eps.config_hash() != searched.config_hash()
+    assert eps.with_overrides(seeds=[4]).settings_of("jade") == eps.settings_of("jade")
+
+
 def test_cmaes_reads_its_section():
     exp = _cfg("cmaes", cmaes={"popsize": 6, "sigma0": 0.1})
     assert api.algorithm_from_experiment(exp).settings == CMAESSettings(popsize=6, sigma0=0.1)
@@ -80,6 +89,9 @@ def test_cmaes_reads_its_section():
     ("jade", {"popsize": 2}, "jade.popsize must be an integer >= 4, got 2"),
     ("jade", {"p_best": 1.5}, "jade.p_best must be <= 1, got 1.5"),
     ("jade", {"c": "fast"}, "jade.c must be a finite number, got 'fast'"),
+    ("jade", {"constraint_rule": "eps"},
+     "jade.constraint_rule must be one of deb, epsilon, got 'eps'"),
+    ("jade", {"eps_generations": 0}, "jade.eps_generations must be an integer >= 1, got 0"),
     ("cmaes", {"sigma0": 0}, "cmaes.sigma0 must be > 0, got 0"),
     ("cmaes", {"popsize": 80}, "cmaes.max_popsize must be >= popsize = 80, got 64"),
     ("cmaes", 3, "cmaes must be a table, got int 3"),

@@ -90,6 +90,40 @@ def test_the_core_finds_a_feasible_point_near_the_constrained_optimum():
     assert core.state["f"][best] < 0.45
 
 
+def test_the_epsilon_schedule_starts_at_the_initial_violations_and_ends_at_deb_rules():
+    s = JADESettings(popsize=5, screen=1, constraint_rule="epsilon", eps_theta=0.4,
+                     eps_generations=2, eps_cp=1.0)
+    core = JADE(3, 1, s)
+    core.ask(5)
+    core.tell(np.ones(5), np.array([0.0, 4.0, 2.0, 8.0, 6.0]))
+    assert core.state["eps0"] == 4.0 and core.state["eps"] == 4.0  # the 3rd of 5 by violation
+    core.ask(5)
+    # within eps(0) = 4 the fitness decides: a violation of 3 beats a feasible parent of worse
+    # fitness, and a parent of violation 2 beats a feasible trial of worse fitness; above the
+    # level the violation decides (5 loses to 4, 0 beats 8 and 6)
+    core.tell(np.array([0.5, 0.5, 9.0, 9.0, 9.0]), np.array([3.0, 5.0, 0.0, 0.0, 0.0]))
+    assert core.state["v"].tolist() == [3.0, 4.0, 2.0, 0.0, 0.0]
+    assert core.state["eps"] == 2.0  # 4 (1 - 1/2)
+    core.ask(5)
+    core.tell(np.full(5, 9.0), np.array([0.0, 0.0, 1.0, 3.0, 3.0]))
+    assert core.state["v"].tolist() == [0.0, 0.0, 2.0, 0.0, 0.0]
+    assert core.state["eps"] == 0.0  # T_c reached: Deb's rules from now on
+    core.ask(5)
+    core.tell(np.zeros(5), np.array([0.5, 0.5, 1.0, 0.5, 0.5]))
+    assert core.state["v"].tolist() == [0.0, 0.0, 1.0, 0.0, 0.0]
+
+
+def test_the_epsilon_rule_without_violations_is_the_unconstrained_core():
+    a, b = JADE(4, 7), JADE(4, 7, JADESettings(constraint_rule="epsilon"))
+    for _ in range(6):
+        ua, ub = a.ask(30), b.ask(30)
+        np.testing.assert_array_equal(ua, ub)
+        f = ((ua - 0.3) ** 2).sum(axis=1) + 1e-3
+        a.tell(f)
+        b.tell(f)
+    assert "eps" not in b.state
+
+
 # -- the run -----------------------------------------------------------------------------------
 
 

@@ -30,6 +30,13 @@ Sanderson, "JADE: Adaptive Differential Evolution With Optional External Archive
   (:mod:`pipeline.study.constraints`): the trial against its parent, the order the p-best
   share is drawn from, the best kept at a restart and the stall count. Without a violation
   (``tell(fitness)``) every point is feasible and the rules reduce to comparing the fitness.
+- epsilon-constraint schedule (``constraint_rule = "epsilon"``; Takahama and Sakai,
+  "Constrained optimization by the epsilon constrained differential evolution with an
+  archive and gradient-based mutation", CEC 2010): every comparison above is Deb's rules on
+  the violation v where v <= eps(t) counts as 0, so that early on the objective decides among
+  the nearly feasible points. eps(0) is the violation at the share ``eps_theta`` of the
+  initial population ordered by violation; eps(t) = eps(0) (1 - t / T_c) ^ cp until the
+  control generation T_c = ``eps_generations``, then 0, Deb's rules.
 - Surrogate under constraints: once some evaluated point is infeasible, the model is fitted on
   a merit that orders the points exactly as Deb's rules do (log fitness of a feasible point;
   above the worst feasible one, log(1 + violation) of an infeasible one), so the screening
@@ -146,7 +153,7 @@ class JADE:
                 np.pi * (rng.random(int(bad.sum())) - 0.5)))
             bad = fw <= 0.0
         n_top = max(1, int(round(s.p_best * npop)))
-        pbest = self._order(f, st.get("v"))[rng.integers(n_top, size=size)]
+        pbest = self._order(f, self._level(st.get("v")))[rng.integers(n_top, size=size)]
         pool = np.concatenate([x, st["archive"]])
         r1 = rng.integers(npop - 1, size=size)
         r1 += r1 >= parent
@@ -163,6 +170,7 @@ class JADE:
         trials = np.where(cross, v, xp)
         if k > 1:
             all_f, all_v = st["all_f"], st.get("all_v", np.zeros(0))
+            all_v = self._level(all_v)
             if all_v.any():  # some point infeasible: the model of Deb's order
                 all_f = deb_merit(all_f, all_v)
             coef = fit_log_quadratic(st["all_x"], all_f, s.fit_points)
@@ -177,7 +185,20 @@ class JADE:
         return np.argsort(f, kind="stable") if v is None else deb_order(f, v)
 
     def _best(self) -> int:
-        return int(self._order(self.state["f"], self.state.get("v"))[0])
+        return int(self._order(self.state["f"], self._level(self.state.get("v")))[0])
+
+    def _level(self, v: np.ndarray | None) -> np.ndarray | None:
+        """The violations as the comparisons see them: 0 up to the epsilon level, when the
+        schedule runs (module docstring); else ``v`` itself."""
+        eps = self.state.get("eps")
+        return v if eps is None or v is None else np.where(v <= eps, 0.0, v)
+
+    def _schedule(self, gen: int) -> float:
+        """eps(gen) of the epsilon-constraint schedule."""
+        s = self.settings
+        if gen >= s.eps_generations:
+            return 0.0
+        return self.state["eps0"] * (1.0 - gen / s.eps_generations) ** s.eps_cp
 
     def tell(self, fitness: np.ndarray, violation: np.ndarray | None = None):
         """Selection and adaptation with the fitness (and the constraint violation, >= 0,
@@ -195,6 +216,11 @@ class JADE:
         if st["x"] is None:
             st["x"], st["f"] = u.copy(), fit.copy()
             st["v"] = viol.copy() if constrained else None
+            if constrained and self.settings.constraint_rule == "epsilon":
+                rank = min(len(viol) - 1, int(self.settings.eps_theta * len(viol)))
+                st["eps0"] = float(np.sort(viol)[rank])
+                st["gen"] = 0
+                st["eps"] = self._schedule(0)
         elif st["refill"]:
             best = self._best()
             st["x"] = np.concatenate([st["x"][best:best + 1], u])
@@ -216,9 +242,10 @@ class JADE:
             win, better = fit <= f[:m], fit < f[:m]
         else:
             b = self._best()
-            best_before = (f[b], v[b])
-            win = no_worse(fit, viol, f[:m], v[:m])
-            better = no_worse(fit, viol, f[:m], v[:m], strict=True)
+            lv, lviol = self._level(v), self._level(viol)
+            best_before = (f[b], lv[b])
+            win = no_worse(fit, lviol, f[:m], lv[:m])
+            better = no_worse(fit, lviol, f[:m], lv[:m], strict=True)
         archive = np.concatenate([st["archive"], x[:m][better]])
         if len(archive) > len(x):
             archive = archive[np.sort(rng.choice(len(archive), len(x), replace=False))]
@@ -235,13 +262,16 @@ class JADE:
             improved = f.min() < best_before
         else:
             b = self._best()
-            improved = bool(no_worse(f[b], v[b], *best_before, strict=True))
+            improved = bool(no_worse(f[b], self._level(v)[b], *best_before, strict=True))
         st["stall"] = 0 if improved else st["stall"] + 1
         if st["stall"] >= s.stall or x.std(axis=0).max() < s.restart_spread:
             st["restarts"] += 1
             st["refill"] = True
             st["mu_f"], st["mu_cr"], st["stall"] = s.mu_f0, s.mu_cr0, 0
             st["archive"] = np.zeros((0, st["n"]))
+        if "eps" in st:  # the level the next generation's comparisons use
+            st["gen"] += 1
+            st["eps"] = self._schedule(st["gen"])
 
 
 class JADEAlgorithm(SettingsAlgorithm):

@@ -10,7 +10,7 @@ field by its default's type and the bounds of its ``metadata`` (``lo``, ``hi``, 
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 
 
 def _at_least(lo, default, *, lo_open: bool = False, hi=None):
@@ -74,6 +74,14 @@ class JADESettings:
         evaluations so far [-]
     zero_decades : float — the log-like scale of the genes with lower bound 0, in decades (0:
         linear) [-]
+    constraint_rule : {'deb', 'epsilon'} — how two points compare under
+        ``fitness.constraints``: Deb's rules, or the epsilon-constraint schedule (a violation
+        up to eps(t) counts as feasible; without constraints the key changes nothing)
+    eps_theta : float — eps(0) is the violation of the point at this share of the initial
+        population ordered by violation [-]
+    eps_generations : int — the control generation T_c: eps(t) = eps(0) (1 - t / T_c) ^ cp
+        before it, 0 from it on [generations]
+    eps_cp : float — the exponent cp of the schedule [-]
 
     The defaults are the best of the variants measured on the thesis AFSMC fitness at 900
     evaluations; the genes of lower bound 0 are searched on a log-like scale of 1.5 decades,
@@ -92,6 +100,20 @@ class JADESettings:
     screen_start: int = _at_least(0, 90)
     fit_points: int = _at_least(1, 100)
     zero_decades: float = _at_least(0.0, 1.5)
+    constraint_rule: str = field(default="deb", metadata={"choices": ("deb", "epsilon")})
+    eps_theta: float = _at_least(0.0, 0.2, hi=1.0)
+    eps_generations: int = _at_least(1, 15)
+    eps_cp: float = _at_least(0.0, 5.0, lo_open=True)
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        """The fields; the constraint-handling ones only when they differ from their defaults,
+        so that a table that does not use them hashes as its search settings alone."""
+        d = asdict(self)
+        for name in _CONSTRAINT_FIELDS:
+            if d[name] == _JADE_DEFAULTS[name]:
+                del d[name]
+        return d
+
+
+_CONSTRAINT_FIELDS = ("constraint_rule", "eps_theta", "eps_generations", "eps_cp")
+_JADE_DEFAULTS = {f.name: f.default for f in fields(JADESettings)}
