@@ -86,7 +86,9 @@ class JADESettings:
     The defaults are the best of the variants measured on the thesis AFSMC fitness at 900
     evaluations; the genes of lower bound 0 are searched on a log-like scale of 1.5 decades,
     the one change that beat the seed-to-seed noise. The measurements, and the variants that
-    were not kept, are in docs/research/tuners.md.
+    were not kept, are in docs/research/tuners.md. Deb's rules stay the default under
+    constraints: on the real-robot AFSMC problem the epsilon schedule's gain was inside the
+    seed-to-seed noise (docs/research/tuner-comparison.md, "Deb or ε").
     """
 
     popsize: int = _at_least(4, 30)
