@@ -31,8 +31,8 @@ Sanderson, "JADE: Adaptive Differential Evolution With Optional External Archive
   share is drawn from, the best kept at a restart and the stall count. Without a violation
   (``tell(fitness)``) every point is feasible and the rules reduce to comparing the fitness.
 - epsilon-constraint schedule (``constraint_rule = "epsilon"``; Takahama and Sakai,
-  "Constrained optimization by the epsilon constrained differential evolution with an
-  archive and gradient-based mutation", CEC 2010): every comparison above is Deb's rules on
+  "Constrained optimization by the epsilon constrained differential evolution with
+  gradient-based mutation and feasible elites", CEC 2006): every comparison above is Deb's rules on
   the violation v where v <= eps(t) counts as 0, so that early on the objective decides among
   the nearly feasible points. eps(0) is the violation at the share ``eps_theta`` of the
   initial population ordered by violation; eps(t) = eps(0) (1 - t / T_c) ^ cp until the
