@@ -165,6 +165,18 @@ def test_constrained_jade_is_identical_for_any_n_jobs_and_resumes_bit_for_bit(sm
     _same(_run(exp, packed, checkpoint=ck, resume=True, n_jobs=2), a)
 
 
+def test_the_epsilon_rule_resumes_bit_for_bit(small, tmp_path):
+    exp, packed = small
+    # eps(0) the largest initial violation, 0 from the third generation on
+    eps = exp.with_overrides(jade={**TINY["jade"], "constraint_rule": "epsilon",
+                                   "eps_theta": 1.0, "eps_generations": 2})
+    a = _run(eps, packed)
+    assert a.algo_state["eps0"] > 0 and a.algo_state["eps"] == 0.0
+    ck = tmp_path / "eps.pkl"
+    assert not _run(eps, packed, checkpoint=ck, stop_after=1).finished
+    _same(_run(eps, packed, checkpoint=ck, resume=True, n_jobs=2), a)
+
+
 # -- compare-tuners ----------------------------------------------------------------------------
 
 
