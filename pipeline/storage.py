@@ -159,10 +159,8 @@ def _renamed(exc: OSError, tmp: str, path: Path) -> OSError:
     return OSError(exc.errno, text, str(path))
 
 
-def write_table(df: pd.DataFrame, path: str | os.PathLike, meta: dict) -> Path:
-    """Write ``df`` to Parquet atomically, with ``meta`` as JSON in the schema metadata and,
-    for every column of the registry :data:`pipeline.tables.COLUMNS`, its unit and one-line
-    description as the column's field metadata (keys ``unit``, ``description``)."""
+def _arrow_table(df: pd.DataFrame, meta: dict) -> pa.Table:
+    """``df`` as the Arrow table that :func:`write_table` stores."""
     table = pa.Table.from_pandas(df, preserve_index=False)
     cols = column_metadata(table.column_names)
     schema = pa.schema([f.with_metadata({k.encode(): v.encode() for k, v in cols[f.name].items()})
@@ -170,10 +168,25 @@ def write_table(df: pd.DataFrame, path: str | os.PathLike, meta: dict) -> Path:
                        metadata=table.schema.metadata)
     md = dict(schema.metadata or {})
     md[META_KEY] = json.dumps(_jsonable(meta)).encode()
-    table = table.cast(schema).replace_schema_metadata(md)
+    return table.cast(schema).replace_schema_metadata(md)
+
+
+def write_table(df: pd.DataFrame, path: str | os.PathLike, meta: dict) -> Path:
+    """Write ``df`` to Parquet atomically, with ``meta`` as JSON in the schema metadata and,
+    for every column of the registry :data:`pipeline.tables.COLUMNS`, its unit and one-line
+    description as the column's field metadata (keys ``unit``, ``description``)."""
+    table = _arrow_table(df, meta)
     with atomic_path(path) as tmp:
         pq.write_table(table, tmp)
     return Path(path)
+
+
+def encode_table(df: pd.DataFrame, meta: dict) -> bytes:
+    """The bytes of the Parquet file that :func:`write_table` writes for ``df`` and ``meta``:
+    for a table encoded in one place (a worker) and written in another."""
+    sink = pa.BufferOutputStream()
+    pq.write_table(_arrow_table(df, meta), sink)
+    return sink.getvalue().to_pybytes()
 
 
 def schema_file(path: str | os.PathLike) -> Path | None:

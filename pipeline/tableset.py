@@ -9,13 +9,17 @@ Layout of ``results/<experiment>/`` (``pandas.read_parquet`` reads each table fo
     manifest.json -> .current/manifest.json
     runs.parquet -> .current/runs.parquet (and generations, evaluations, metrics,
                                            trajectories alike)
+    .staging/                             during a tune: parts its workers encoded
 
-A commit writes the new run's parts (O(its rows)) into a fresh snapshot folder, hard-links the
+A commit puts the new run's parts (O(its rows)) into a fresh snapshot folder, hard-links the
 parts it keeps from the current one (no copy), writes the manifest, fsyncs, and only then points
-``.current`` at it with one ``os.replace``. A kill at any step leaves ``.current`` on the old
-snapshot or the new one, complete either way; the folder a killed commit left behind is deleted
-by the next writer (under the experiment lock, :mod:`pipeline.lock`). The snapshot before the
-current one is kept, so a reader that resolved ``.current`` just before a commit can finish.
+``.current`` at it with one ``os.replace``. A part is best encoded by the worker that computed
+its rows (:func:`encode_part`: the Arrow conversion, the Parquet encoding and the file's fsync
+there), so that the commit, one at a time in the writing process, only renames it into place.
+A kill at any step leaves ``.current`` on the old snapshot or the new one, complete either
+way; the folder a killed commit left behind is deleted by the next writer (under the
+experiment lock, :mod:`pipeline.lock`). The snapshot before the current one is kept, so a
+reader that resolved ``.current`` just before a commit can finish.
 
 :func:`validate` (and :func:`read_tables`, which reads the snapshot it validated) checks a
 folder against its manifest (the file list, each part's size, sha256 and row count) and raises
@@ -32,18 +36,20 @@ import json
 import os
 import shutil
 from collections import Counter
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import pandas as pd
 import pyarrow.parquet as pq
 
 from .errors import UserError
-from .storage import _fsync_dir, _jsonable, atomic_path, read_meta, write_table
+from .storage import _fsync_dir, _jsonable, encode_table, read_meta
 
 MANIFEST = "manifest.json"
 CURRENT = ".current"
 SNAPSHOTS = ".snapshots"
 FORMAT = 1
+STAGING = ".staging"   # the parts that workers encoded, until a commit renames them
 
 
 class TableSetError(UserError):
@@ -77,6 +83,64 @@ def _snapshot_number(p: Path) -> int:
     return int(p.name) if p.name.isdigit() else -1
 
 
+@dataclass(frozen=True)
+class Part:
+    """One run's rows of one table, encoded as a Parquet file (:func:`encode_part`): its
+    bytes in memory (``data``), or a file staged at ``path`` (written and fsynced), which a
+    commit renames into its snapshot."""
+
+    rows: int
+    size: int       # [bytes]
+    sha256: str
+    data: bytes | None = None
+    path: Path | None = None
+
+
+def encode_part(df: pd.DataFrame, meta: dict, staged: Path | None = None) -> Part:
+    """``df`` encoded as a table part with ``meta`` (:func:`pipeline.storage.encode_table`).
+    With ``staged``, a path in the folder of :meth:`TableWriter.staging`, the bytes are written
+    and fsynced there; otherwise they travel in the part (from a worker that may not see this
+    machine's files)."""
+    data = encode_table(df, meta)
+    part = Part(len(df), len(data), hashlib.sha256(data).hexdigest())
+    if staged is None:
+        return replace(part, data=data)
+    _write_synced(staged, data)
+    return replace(part, path=staged)
+
+
+def encode_parts(folder: str | os.PathLike, run_id: str, frames: dict, meta: dict,
+                 staging: Path | None = None) -> dict:
+    """{table: :class:`Part`} of one run's ``frames`` ({table: DataFrame}), each encoded by
+    :func:`encode_part` with ``meta`` and the table's name, staged in ``staging`` (the folder of
+    :meth:`TableWriter.staging`) when given.
+
+    Raises
+    ------
+    OSError — naming the experiment ``folder`` and the run, as a failed commit does
+    """
+    try:
+        return {t: encode_part(df, {**meta, "table": t}, None if staging is None
+                               else staging / f"{run_id}.{t}.parquet")
+                for t, df in frames.items()}
+    except OSError as exc:
+        raise _commit_error(folder, run_id, exc) from None
+
+
+def _commit_error(folder, run_id: str, exc: OSError) -> OSError:
+    """``exc`` as the error of committing ``run_id``'s tables to ``folder`` (the user's folder,
+    not a snapshot's or the staging folder's inner file)."""
+    return OSError(exc.errno, f"{folder}: cannot commit the tables of {run_id}: "
+                   f"{exc.strerror or exc}")
+
+
+def _write_synced(path: Path, data: bytes) -> None:
+    with open(path, "wb") as fh:
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
 class TableWriter:
     """Commit the runs of one ``tune`` invocation to ``folder``, one run per commit.
 
@@ -96,13 +160,28 @@ class TableWriter:
         self.parts: dict = {t: [] for t in self.tables}   # table -> [part record]
         self.snapshot: Path | None = None
 
+    def staging(self) -> Path:
+        """An empty folder for parts encoded elsewhere (:func:`encode_part`'s ``staged``), in
+        the experiment folder's file system so that a commit renames them; what a killed
+        writer left there is deleted. :meth:`close` removes it."""
+        path = self.folder / STAGING
+        shutil.rmtree(path, ignore_errors=True)
+        path.mkdir(parents=True)
+        return path
+
+    def close(self) -> None:
+        """Remove the staging folder and the parts left in it (of runs never committed);
+        call it when no worker writes there any more."""
+        shutil.rmtree(self.folder / STAGING, ignore_errors=True)
+
     def commit(self, run_id: str, frames: dict, meta: dict,
                rewrite: dict | None = None) -> Path:
-        """Add (or replace) the run ``run_id``: ``frames`` is {table: DataFrame of its rows},
-        ``meta`` the provenance stored in each new part and in the manifest. ``rewrite`` is
-        {other run_id: {table: DataFrame}}: parts of runs committed before that change with
-        this one (the runs table's ``chosen`` flags), written anew in the same snapshot.
-        Returns the new snapshot folder.
+        """Add (or replace) the run ``run_id``: ``frames`` is {table: its rows}, each a
+        DataFrame (encoded here, with ``meta`` and the table's name as its provenance) or a
+        :class:`Part` encoded already; ``meta`` is the provenance stored in the manifest.
+        ``rewrite`` is {other run_id: {table: rows}}: parts of runs committed before that
+        change with this one (the runs table's ``chosen`` flags), written anew in the same
+        snapshot. Returns the new snapshot folder.
 
         Raises
         ------
@@ -112,10 +191,12 @@ class TableWriter:
         try:
             return self._commit(run_id, frames, meta, rewrite or {})
         except OSError as exc:
-            raise OSError(exc.errno, f"{self.folder}: cannot commit the tables of {run_id}: "
-                          f"{exc.strerror or exc}") from None
+            raise _commit_error(self.folder, run_id, exc) from None
 
     def _commit(self, run_id: str, frames: dict, meta: dict, rewrite: dict) -> Path:
+        # Nothing refers to the new snapshot folder until .current does, so its files are
+        # written in place (a killed commit's folder fails validation and is deleted by the
+        # next writer), and made durable by one round of fsyncs just before the switch.
         snaps = self.folder / SNAPSHOTS
         snaps.mkdir(parents=True, exist_ok=True)
         number = max([_snapshot_number(p) for p in snaps.iterdir()] + [0]) + 1
@@ -134,15 +215,12 @@ class TableWriter:
                             snap / f"{t}.parquet" / p["file"])
                     kept.append(p)
                 else:
-                    path = write_table(new, snap / f"{t}.parquet" / p["file"],
-                                       {**meta, "table": t})
-                    kept.append({**p, "rows": len(new), "bytes": path.stat().st_size,
-                                 "sha256": sha256(path)})
+                    kept.append({**p, **_place(new, snap / f"{t}.parquet" / p["file"],
+                                               {**meta, "table": t})})
             name = f"{len(kept):04d}-{run_id}.parquet"
-            path = write_table(frames[t], snap / f"{t}.parquet" / name, {**meta, "table": t})
-            parts[t] = kept + [{"file": name, "run_id": run_id, "rows": len(frames[t]),
-                                "bytes": path.stat().st_size, "sha256": sha256(path)}]
-            _fsync_dir(snap / f"{t}.parquet")
+            parts[t] = kept + [{"file": name, "run_id": run_id,
+                                **_place(frames[t], snap / f"{t}.parquet" / name,
+                                         {**meta, "table": t})}]
         try:
             previous = _snapshot_number(Path(os.readlink(self.folder / CURRENT)))
         except OSError:
@@ -151,8 +229,9 @@ class TableWriter:
                     "meta": _jsonable(meta),
                     "tables": {t: {"rows": sum(p["rows"] for p in parts[t]),
                                    "parts": parts[t]} for t in self.tables}}
-        with atomic_path(snap / MANIFEST) as tmp:
-            Path(tmp).write_text(json.dumps(manifest, indent=1), encoding="utf-8")
+        _write_synced(snap / MANIFEST, json.dumps(manifest, indent=1).encode("utf-8"))
+        for t in self.tables:
+            _fsync_dir(snap / f"{t}.parquet")
         _fsync_dir(snap)
         _fsync_dir(snaps)
         self._link_tables()  # dangling until the first commit: no table yet, as before it
@@ -170,6 +249,7 @@ class TableWriter:
         """Make the user-facing paths (``runs.parquet``, ``manifest.json``) point through
         ``.current``; replaces the single files of the older layout (not atomically: a kill
         there leaves the older tables gone, the checkpoints rebuild them)."""
+        changed = False
         for name in [f"{t}.parquet" for t in self.tables] + [MANIFEST]:
             path, target = self.folder / name, f"{CURRENT}/{name}"
             if path.is_symlink() and os.readlink(path) == target:
@@ -177,7 +257,22 @@ class TableWriter:
             if path.is_dir() and not path.is_symlink():
                 shutil.rmtree(path)
             _symlink(target, path)
-        _fsync_dir(self.folder)
+            changed = True
+        if changed:
+            _fsync_dir(self.folder)
+
+
+def _place(rows, path: Path, meta: dict) -> dict:
+    """Put one run's rows of a table at ``path`` in a new snapshot: a DataFrame encoded with
+    ``meta``, a :class:`Part`'s bytes written, or its staged file renamed (file data fsynced,
+    the folder's entry not yet). Returns the manifest's record of it (rows, bytes, sha256)."""
+    if isinstance(rows, pd.DataFrame):
+        rows = encode_part(rows, meta)
+    if rows.path is not None:
+        os.replace(rows.path, path)
+    else:
+        _write_synced(path, rows.data)
+    return {"rows": rows.rows, "bytes": rows.size, "sha256": rows.sha256}
 
 
 def remove_old_snapshots(folder: str | os.PathLike) -> int:

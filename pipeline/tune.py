@@ -8,9 +8,10 @@ Each run is :func:`pipeline.api.minimize` of the registry's algorithm for ``exp.
 (:mod:`pipeline.study.algorithms`), with a :class:`pipeline.api.Checkpoint` per run and a
 progress bar as its callbacks; this module adds the tables, the folder's lock and the summary.
 The runs of a batch go side by side on the workers (:mod:`pipeline.runpool`): each computes
-its run and that run's table rows (:func:`_tune_one`, writing only its own checkpoint), and
-this process commits them, one run at a time in the batch's order, through the table set's one
-writer (:class:`pipeline.tableset.TableWriter`).
+its run and that run's table rows, encoded as Parquet parts (:func:`_tune_one`, writing only
+its own checkpoint and its parts' staged files), and this process commits them, one run at a
+time in the batch's order, through the table set's one writer
+(:class:`pipeline.tableset.TableWriter`), which then only renames the parts into place.
 """
 
 from __future__ import annotations
@@ -65,6 +66,7 @@ from .tables import (
 from .tableset import (
     TableSetError,
     TableWriter,
+    encode_parts,
     has_tables,
     remove_old_snapshots,
     repair_current,
@@ -342,9 +344,11 @@ class _RunJob:
     position: int | None = None  # the bar's line among the runs side by side
     # On a cluster the worker may not see this machine's files: the checkpoint travels with
     # the run instead (``shipped``: the state read from it here, or None), and the worker
-    # hands back the final one for this process to write.
+    # hands back the final one for this process to write; so do the run's table parts.
     ship: bool = False
     shipped: RunState | None = None
+    meta: dict = field(default_factory=dict)  # the provenance stored in each table part
+    staging: Path | None = None  # where the parts are staged (TableWriter.staging), or None
 
 
 @dataclass
@@ -354,6 +358,7 @@ class _RunOutcome:
     rid: str
     state: RunState
     parts: dict          # table name -> this run's rows, typed
+    encoded: dict        # table name -> those rows as a pipeline.tableset.Part
     reference: tuple     # (fitness, diverged) of the thesis gains for the run's controller
     t_run: float         # its wall time [s]
     checkpoint: dict | None = None  # a shipped run's last checkpoint, to be written here
@@ -408,7 +413,8 @@ def _tune_one(job: _RunJob, extra_callbacks=()) -> _RunOutcome:
                   else final_pick.select(exp, res, sel_eval, rid))
     parts = _typed(_run_tables(exp, rid, res, nominal_scenarios(exp), held_out, picked),
                    tables)
-    return _RunOutcome(rid, res, parts, reference, time.perf_counter() - t_run,
+    encoded = encode_parts(job.out_dir, rid, parts, job.meta, job.staging)
+    return _RunOutcome(rid, res, parts, encoded, reference, time.perf_counter() - t_run,
                        ckpt.saved if job.ship else None)
 
 
@@ -417,14 +423,26 @@ def _tune_runs(exp: Experiment, out_dir: Path, algorithm, t0: float, *, n_jobs, 
     """Every run of ``exp``, each committed to ``out_dir``'s table set in the batch's order
     (the caller holds the folder's lock). With more than one run and ``n_jobs`` > 1 the runs
     go side by side on the backend's workers (:mod:`pipeline.runpool`); only this process
-    commits."""
-    key = run_key(exp)
+    commits, each run's parts as its worker encoded them."""
     held_out = validation_scenarios(exp)
-    result = TuneResult(exp, out_dir)
     tables = experiment_tables(get_algorithm(exp.ga.algorithm).pareto,
                                exp.fitness.objective_names,
                                bool(held_out), exp.final_pick.active)
     writer = TableWriter(out_dir, tuple(tables))
+    try:
+        return _commit_runs(exp, out_dir, algorithm, t0, writer, tables, n_jobs=n_jobs,
+                            backend=backend, scheduler=scheduler, resume=resume,
+                            stop_after=stop_after, progress=progress)
+    finally:
+        writer.close()
+
+
+def _commit_runs(exp: Experiment, out_dir: Path, algorithm, t0: float, writer: TableWriter,
+                 tables: dict, *, n_jobs, backend, scheduler, resume, stop_after,
+                 progress) -> TuneResult:
+    """The body of :func:`_tune_runs`: the runs, and each one's commit through ``writer``."""
+    key = run_key(exp)
+    result = TuneResult(exp, out_dir)
     parts = []
     meta = provenance(exp.to_dict(), experiment=exp.name, config_hash=exp.config_hash(),
                       run_key=key, operators=exp.ga.as_dict(),
@@ -440,16 +458,18 @@ def _tune_runs(exp: Experiment, out_dir: Path, algorithm, t0: float, *, n_jobs, 
               f"({', '.join(exp.controllers)} x {len(exp.seeds)} seeds) of "
               f"{exp.ga.generations} generations into {out_dir}", file=sys.stderr, flush=True)
     tenths = _TenthLines(len(batch) * exp.ga.generations, t0)
+    ship = side > 1 and backend == "dask"
+    staging = None if ship else writer.staging()
 
     def job(c, s, i, in_process):
         n, how = (n_jobs, backend) if side == 1 else (inner, "threading")
-        ship = side > 1 and backend == "dask"
         path = out_dir / "checkpoints" / f"{run_id(c, s)}.pkl"
         return _RunJob(exp, algorithm, c, s, out_dir, resume, stop_after, n, how,
                        scheduler if how == "dask" else None,
                        bar=progress and in_process, position=None if side == 1 else i % side,
                        ship=ship, shipped=(load_checkpoint(path) if ship and resume
-                                           and path.exists() else None))
+                                           and path.exists() else None),
+                       meta=meta, staging=staging)
 
     def commit(out: _RunOutcome):
         rid, res = out.rid, out.state
@@ -459,14 +479,15 @@ def _tune_runs(exp: Experiment, out_dir: Path, algorithm, t0: float, *, n_jobs, 
         result.reference_diverged.setdefault(res.controller, out.reference[1])
         result.runs[rid] = res
         parts.append(out.parts)
-        rewrite = _mark_chosen(exp, parts, res.controller)
-        rewrite.pop(rid, None)  # this run's parts are written anyway
+        rewrite = {r: encode_parts(out_dir, rid, frames, meta)
+                   for r, frames in _mark_chosen(exp, parts, res.controller).items()}
+        encoded = {**out.encoded, **rewrite.pop(rid, {})}  # its own flag, set just now
         result.wall_s = time.perf_counter() - t0
         if "ref_point" in res.algo_state:
             ref_points[rid] = list(res.algo_state["ref_point"])
-        writer.commit(rid, parts[-1], {**meta, "reference_fitness": result.reference_fitness,
-                                       "batch_wall_s": result.wall_s,
-                                       **({"ref_points": ref_points} if ref_points else {})},
+        writer.commit(rid, encoded, {**meta, "reference_fitness": result.reference_fitness,
+                                   "batch_wall_s": result.wall_s,
+                                   **({"ref_points": ref_points} if ref_points else {})},
                       rewrite)
         if lines:
             print(_finished_line(rid, res, out.t_run), file=sys.stderr, flush=True)

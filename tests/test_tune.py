@@ -23,6 +23,7 @@ from pipeline.tables import (
     TABLES,
     TRAJECTORY_COLUMNS,
 )
+from pipeline.tableset import table_meta
 from pipeline.tune import run_key, tune_experiment
 from twmr_core import PUBLIC_COLUMNS
 from twmr_core.params import GENE_NAMES
@@ -170,7 +171,8 @@ def test_metadata_holds_config_and_provenance(tiny_run):
         assert meta["operators"] == exp.ga.as_dict()
         assert "git_commit" in meta and "numpy" in meta["versions"]
         assert "deap" in meta["versions"]
-        assert set(meta["reference_fitness"]) == {"afsmc", "smc"}
+    # what the batch knows only once its runs are in: the manifest's, each commit's latest
+    assert set(table_meta(Path(out) / "tiny")["reference_fitness"]) == {"afsmc", "smc"}
 
 
 def test_summary_is_printed(tiny_run, tiny_toml, tmp_path, capsys):
