@@ -219,8 +219,8 @@ def reference_fitness(exp: Experiment, controller: str, evaluator) -> tuple[floa
 
 def _mark_chosen(exp: Experiment, parts: list, controller: str) -> dict:
     """Set the ``chosen`` flag of ``controller``'s runs among ``parts`` (each run's tables, in
-    run order) by :func:`pipeline.study.selection.chosen_flags`; returns {run_id: {'runs':
-    frame}} of the earlier runs whose flag changed, to be committed again."""
+    run order) by :func:`pipeline.study.selection.chosen_flags`; returns {run_id: flag} of the
+    runs whose flag changed, whose runs part is to be committed again."""
     mine = [p for p in parts if p["runs"].controller.iloc[0] == controller]
     runs = pd.concat([p["runs"] for p in mine], ignore_index=True)
     picks = ([p["final_pick"] for p in mine if "final_pick" in p and len(p["final_pick"])]
@@ -231,7 +231,7 @@ def _mark_chosen(exp: Experiment, parts: list, controller: str) -> dict:
     for p, flag in zip(mine, flags, strict=True):
         if bool(p["runs"].chosen.iloc[0]) != flag:
             p["runs"] = p["runs"].assign(chosen=flag)
-            changed[p["runs"].run_id.iloc[0]] = {"runs": p["runs"]}
+            changed[p["runs"].run_id.iloc[0]] = flag
     return changed
 
 
@@ -358,7 +358,8 @@ class _RunOutcome:
     rid: str
     state: RunState
     parts: dict          # table name -> this run's rows, typed
-    encoded: dict        # table name -> those rows as a pipeline.tableset.Part
+    encoded: dict        # table name -> those rows as a pipeline.tableset.Part (but runs)
+    runs_parts: dict     # the runs row as a Part with chosen False and with chosen True
     reference: tuple     # (fitness, diverged) of the thesis gains for the run's controller
     t_run: float         # its wall time [s]
     checkpoint: dict | None = None  # a shipped run's last checkpoint, to be written here
@@ -413,9 +414,14 @@ def _tune_one(job: _RunJob, extra_callbacks=()) -> _RunOutcome:
                   else final_pick.select(exp, res, sel_eval, rid))
     parts = _typed(_run_tables(exp, rid, res, nominal_scenarios(exp), held_out, picked),
                    tables)
-    encoded = encode_parts(job.out_dir, rid, parts, job.meta, job.staging)
-    return _RunOutcome(rid, res, parts, encoded, reference, time.perf_counter() - t_run,
-                       ckpt.saved if job.ship else None)
+    encoded = encode_parts(job.out_dir, rid, {t: df for t, df in parts.items() if t != "runs"},
+                           job.meta, job.staging)
+    # the chosen flag is set across the controller's runs by the committing process, maybe
+    # more than once (_mark_chosen): the row is encoded here with either value
+    runs_parts = {flag: encode_parts(job.out_dir, rid, {"runs": parts["runs"].assign(chosen=flag)},
+                                     job.meta)["runs"] for flag in (False, True)}
+    return _RunOutcome(rid, res, parts, encoded, runs_parts, reference,
+                       time.perf_counter() - t_run, ckpt.saved if job.ship else None)
 
 
 def _tune_runs(exp: Experiment, out_dir: Path, algorithm, t0: float, *, n_jobs, backend,
@@ -444,6 +450,7 @@ def _commit_runs(exp: Experiment, out_dir: Path, algorithm, t0: float, writer: T
     key = run_key(exp)
     result = TuneResult(exp, out_dir)
     parts = []
+    runs_parts = {}  # run_id -> its runs row encoded with each value of chosen
     meta = provenance(exp.to_dict(), experiment=exp.name, config_hash=exp.config_hash(),
                       run_key=key, operators=exp.ga.as_dict(),
                       execution={"n_jobs": n_jobs, "backend": backend},
@@ -479,9 +486,11 @@ def _commit_runs(exp: Experiment, out_dir: Path, algorithm, t0: float, writer: T
         result.reference_diverged.setdefault(res.controller, out.reference[1])
         result.runs[rid] = res
         parts.append(out.parts)
-        rewrite = {r: encode_parts(out_dir, rid, frames, meta)
-                   for r, frames in _mark_chosen(exp, parts, res.controller).items()}
-        encoded = {**out.encoded, **rewrite.pop(rid, {})}  # its own flag, set just now
+        runs_parts[rid] = out.runs_parts
+        rewrite = {r: {"runs": runs_parts[r][flag]}
+                   for r, flag in _mark_chosen(exp, parts, res.controller).items() if r != rid}
+        encoded = {**out.encoded,
+                   "runs": out.runs_parts[bool(out.parts["runs"].chosen.iloc[0])]}
         result.wall_s = time.perf_counter() - t0
         if "ref_point" in res.algo_state:
             ref_points[rid] = list(res.algo_state["ref_point"])
