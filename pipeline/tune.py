@@ -36,7 +36,6 @@ from .errors import UserError
 from .parallel import BatchEvaluator
 from .replay import metric_row, simulate_on, trajectory_frame
 from .resources import check_run_memory
-from .robustness import SUCCESS_TOL
 from .runpool import RunPool, StopWhenSet, split_jobs
 from .storage import provenance, remove_stale_temporaries
 from .study import final_pick, selection
@@ -153,6 +152,8 @@ def _run_tables(exp: Experiment, rid: str, res: RunState, scenarios: list,
         out["pareto"] = pareto
     if held_out:
         val, _ = _metric_rows(exp, rid, res, held_out, trajectories=False)
+        from .robustness import SUCCESS_TOL  # the robustness study's tolerance, not its code
+
         val["success"] = (val["final_e_pos"] < SUCCESS_TOL) & ~val["diverged"].astype(bool)
         out["validation"] = val
     if exp.final_pick.active:  # an unfinished run has no pick yet: no rows
@@ -382,11 +383,20 @@ class _ShippedCheckpoint(Callback):
         self.saved = state.to_state()
 
 
+def _bar(job: _RunJob, rid: str):
+    """The run's tqdm bar (a context manager), or a context of None when the run shows none:
+    tqdm is then not even imported (a log's run, a worker process's)."""
+    if not job.bar:
+        return nullcontext(None)
+    from tqdm.auto import tqdm
+
+    return tqdm(total=job.exp.ga.generations, desc=rid, unit="gen", disable=None,
+                file=sys.stderr, dynamic_ncols=True, leave=True, position=job.position)
+
+
 def _tune_one(job: _RunJob, extra_callbacks=()) -> _RunOutcome:
     """One run of the batch and the rows it contributes to every table; writes nothing but the
     run's checkpoint (the caller commits). A top-level function: a worker process runs it."""
-    from tqdm.auto import tqdm
-
     exp, controller, seed = job.exp, job.controller, job.seed
     t_run = time.perf_counter()
     rid = run_id(controller, seed)
@@ -402,14 +412,13 @@ def _tune_one(job: _RunJob, extra_callbacks=()) -> _RunOutcome:
                           exp.nominal, exp.options, **split)) as sel_eval):
         reference = reference_fitness(exp, controller, evaluator)
         problem = Problem(exp, controller, ExperimentFitness(exp, evaluator), run_key=run_key(exp))
-        with tqdm(total=exp.ga.generations, desc=rid, unit="gen",
-                  disable=None if job.bar else True, file=sys.stderr, dynamic_ncols=True,
-                  leave=True, position=job.position) as bar:
+        with _bar(job, rid) as bar:
             path = job.out_dir / "checkpoints" / f"{rid}.pkl"
             ckpt = (_ShippedCheckpoint(job.shipped, path, job.resume) if job.ship
                     else Checkpoint(path, job.resume))
+            shown = [Progress(bar)] if bar is not None else []
             res = minimize(problem, job.algorithm, seed=seed, stop_after=job.stop_after,
-                           callbacks=[ckpt, Progress(bar), *extra_callbacks]).state
+                           callbacks=[ckpt, *shown, *extra_callbacks]).state
         picked = (None if sel_eval is None or not res.finished
                   else final_pick.select(exp, res, sel_eval, rid))
     parts = _typed(_run_tables(exp, rid, res, nominal_scenarios(exp), held_out, picked),

@@ -4,6 +4,9 @@
 A subcommand's module is imported only when that subcommand runs (or its ``--help`` is asked),
 so that ``twmr --help`` and ``twmr tune --help`` import no numerical library.
 
+As a program (the ``twmr`` script, ``python -m pipeline.cli``) it ends through
+:func:`program`, which skips the interpreter's teardown once the output is flushed.
+
 Errors that the user can fix (bad input, a bad experiment file, a missing file) are raised as
 :class:`pipeline.errors.UserError` (:class:`pipeline.config.ConfigError` is one) and printed as
 one line ``twmr <command>: error: ...`` with exit status 2; nothing is written in that case. An
@@ -15,9 +18,12 @@ one line that says so, with exit status 1.
 from __future__ import annotations
 
 import argparse
+import atexit
 import importlib
+import os
 import re
 import sys
+import threading
 import traceback
 import warnings
 
@@ -130,3 +136,33 @@ def main(argv=None) -> int:
         print(f"twmr {args.command}: internal error ({type(exc).__name__}): this is a bug in "
               "twmr, not in your input; the traceback above shows where", file=sys.stderr)
         return 1
+
+
+def program(argv=None) -> None:
+    """``twmr`` as a process: :func:`main`, then the end of the process as soon as its work is
+    done. Python would wait for the threads, run the ``atexit`` handlers, flush the streams and
+    then free every object of every module, one by one; once Numba's kernels are loaded that
+    last step is a good part of a short command's wall time (``docs/research/performance.md``),
+    spent on nothing the process leaves behind. So the first three are done here, in that order, and the
+    process then ends with ``os._exit``. Where Python lacks the two hooks that takes (another
+    interpreter), it ends the usual way."""
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # --help, a parser's error, a UserError: argparse's exit
+        code = exc.code
+    if isinstance(code, str):
+        print(code, file=sys.stderr)
+        code = 1
+    code = 0 if code is None else int(code)
+    shutdown = getattr(threading, "_shutdown", None)
+    run_exitfuncs = getattr(atexit, "_run_exitfuncs", None)
+    if shutdown is None or run_exitfuncs is None:
+        sys.exit(code)
+    shutdown()       # joins the non-daemon threads, runs their registered exits
+    run_exitfuncs()  # temporary folders, multiprocessing, logging
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe (twmr ... | head), a closed stream
+            pass
+    os._exit(code)

@@ -1,7 +1,5 @@
 """``python -m pipeline.cli``: the same as ``twmr``."""
 
-import sys
+from . import program
 
-from . import main
-
-sys.exit(main())
+program()
