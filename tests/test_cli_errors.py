@@ -76,3 +76,26 @@ def test_the_user_error_paths_still_raise_user_errors(argv, says, tmp_path, caps
     assert stop.value.code == 2
     assert err.startswith(says) and err.count("\n") == 1
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("argv, status, out, err", [
+    (["tune", "--help"], 0, "usage: twmr tune", ""),
+    (["tune", "--config", "missing.toml"], 2, "", "missing.toml: no such experiment file"),
+    (["tune", "--n-jobs"], 2, "", "expected one argument"),
+])
+def test_the_program_ends_with_its_status_output_flushed_and_atexit_run(argv, status, out, err,
+                                                                       tmp_path):
+    """`twmr` as a process (:func:`pipeline.cli.program`) skips the interpreter's teardown:
+    its exit status, everything it printed (to a pipe: buffered) and the atexit handlers must
+    survive that."""
+    import subprocess
+    import sys
+
+    code = ("import atexit, sys\natexit.register(lambda: print('atexit ran'))\n"
+            f"from pipeline.cli import program\nprogram({argv!r})\n"
+            "print('not reached')")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=tmp_path)
+    assert done.returncode == status, done.stderr
+    assert out in done.stdout and err in done.stderr
+    assert done.stdout.rstrip().endswith("atexit ran") and "not reached" not in done.stdout

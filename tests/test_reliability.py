@@ -23,7 +23,14 @@ from pipeline import cli
 from pipeline.errors import UserError
 from pipeline.lock import experiment_lock
 from pipeline.tables import TABLES
-from pipeline.tableset import TableSetError, TableWriter, read_manifest, validate
+from pipeline.tableset import (
+    STAGING,
+    TableSetError,
+    TableWriter,
+    encode_parts,
+    read_manifest,
+    validate,
+)
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -221,6 +228,38 @@ def test_a_commit_writes_only_the_new_runs_rows(tmp_path, monkeypatch):
     assert written == [2] * len(TABLES)
     again = (folder / "runs.parquet" / "0000-a.parquet").resolve()
     assert again != first and again.stat().st_ino == first.stat().st_ino
+
+
+def test_parts_encoded_elsewhere_are_only_placed_by_the_commit(tmp_path, monkeypatch):
+    """A worker's parts (staged files, or bytes from a cluster) give the set that DataFrames
+    give; the commit itself then encodes nothing, and the staging folder is cleared of what
+    a killed writer left and removed at the end."""
+    ref = tmp_path / "ref"
+    TableWriter(ref, TABLES).commit("a", _frames("a", 3), {"config": None})
+    folder = tmp_path / "exp"
+    w = TableWriter(folder, TABLES)
+    (folder / STAGING).mkdir(parents=True)
+    (folder / STAGING / "a.runs.parquet").write_bytes(b"left by a killed run")
+    staging = w.staging()
+    assert list(staging.iterdir()) == []
+    staged = encode_parts(folder, "a", _frames("a", 3), {"config": None, "table": "x"},
+                          staging)
+    assert staged["runs"].path is not None and staged["runs"].data is None
+    carried = encode_parts(folder, "b", _frames("b", 2), {"config": None})
+    assert carried["runs"].path is None and len(carried["runs"].data) == carried["runs"].size
+    monkeypatch.setattr(pq, "write_table", lambda *a, **kw: pytest.fail("encoded in commit"))
+    w.commit("a", staged, {"config": None})
+    w.commit("b", carried, {"config": None})
+    assert not any(staging.iterdir())   # renamed into the snapshot, not copied
+    monkeypatch.undo()
+    got = read_manifest(folder)[1]["tables"]
+    want = read_manifest(ref)[1]["tables"]
+    for t in TABLES:
+        assert got[t]["parts"][0]["sha256"] == want[t]["parts"][0]["sha256"]
+        assert [p["run_id"] for p in got[t]["parts"]] == ["a", "b"]
+    _check_consistent(folder, {("a", "b")})
+    w.close()
+    assert not (folder / STAGING).exists()
 
 
 def test_a_tune_killed_mid_commit_keeps_a_consistent_set(tiny, tmp_path):
