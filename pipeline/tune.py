@@ -359,7 +359,7 @@ class _RunOutcome:
     rid: str
     state: RunState
     parts: dict          # table name -> this run's rows, typed
-    encoded: dict        # table name -> those rows as a pipeline.tableset.Part (but runs)
+    encoded: dict        # table name -> those rows as a pipeline.tableset.Part (not runs)
     runs_parts: dict     # the runs row as a Part with chosen False and with chosen True
     reference: tuple     # (fitness, diverged) of the thesis gains for the run's controller
     t_run: float         # its wall time [s]
@@ -395,8 +395,9 @@ def _bar(job: _RunJob, rid: str):
 
 
 def _tune_one(job: _RunJob, extra_callbacks=()) -> _RunOutcome:
-    """One run of the batch and the rows it contributes to every table; writes nothing but the
-    run's checkpoint (the caller commits). A top-level function: a worker process runs it."""
+    """One run of the batch and the rows it contributes to every table, encoded as parts;
+    writes nothing but the run's checkpoint and the parts' staged files (the caller commits).
+    A top-level function: a worker process runs it."""
     exp, controller, seed = job.exp, job.controller, job.seed
     t_run = time.perf_counter()
     rid = run_id(controller, seed)
@@ -439,25 +440,13 @@ def _tune_runs(exp: Experiment, out_dir: Path, algorithm, t0: float, *, n_jobs, 
     (the caller holds the folder's lock). With more than one run and ``n_jobs`` > 1 the runs
     go side by side on the backend's workers (:mod:`pipeline.runpool`); only this process
     commits, each run's parts as its worker encoded them."""
+    key = run_key(exp)
     held_out = validation_scenarios(exp)
+    result = TuneResult(exp, out_dir)
     tables = experiment_tables(get_algorithm(exp.ga.algorithm).pareto,
                                exp.fitness.objective_names,
                                bool(held_out), exp.final_pick.active)
     writer = TableWriter(out_dir, tuple(tables))
-    try:
-        return _commit_runs(exp, out_dir, algorithm, t0, writer, tables, n_jobs=n_jobs,
-                            backend=backend, scheduler=scheduler, resume=resume,
-                            stop_after=stop_after, progress=progress)
-    finally:
-        writer.close()
-
-
-def _commit_runs(exp: Experiment, out_dir: Path, algorithm, t0: float, writer: TableWriter,
-                 tables: dict, *, n_jobs, backend, scheduler, resume, stop_after,
-                 progress) -> TuneResult:
-    """The body of :func:`_tune_runs`: the runs, and each one's commit through ``writer``."""
-    key = run_key(exp)
-    result = TuneResult(exp, out_dir)
     parts = []
     runs_parts = {}  # run_id -> its runs row encoded with each value of chosen
     meta = provenance(exp.to_dict(), experiment=exp.name, config_hash=exp.config_hash(),
@@ -510,19 +499,22 @@ def _commit_runs(exp: Experiment, out_dir: Path, algorithm, t0: float, writer: T
         if lines:
             print(_finished_line(rid, res, out.t_run), file=sys.stderr, flush=True)
 
-    if side == 1:
-        for i, (c, s) in enumerate(batch):
-            commit(_tune_one(job(c, s, i, True), [Progress(tenths)] if lines else []))
-    else:
-        with RunPool(side, backend, scheduler) as pool:
-            here = pool.in_process
-            extra = [StopWhenSet(pool.cancel), *([Progress(tenths)] if lines else [])]
-            futures = [pool.submit(_tune_one, job(c, s, i, here), *([extra] if here else []))
-                       for i, (c, s) in enumerate(batch)]
-            for out in pool.in_order(futures):
-                if lines and not here:  # a worker process's generations, counted at its end
-                    tenths.update(out.state.gen + 1)
-                commit(out)
+    try:
+        if side == 1:
+            for i, (c, s) in enumerate(batch):
+                commit(_tune_one(job(c, s, i, True), [Progress(tenths)] if lines else []))
+        else:
+            with RunPool(side, backend, scheduler) as pool:
+                here = pool.in_process
+                extra = [StopWhenSet(pool.cancel), *([Progress(tenths)] if lines else [])]
+                futures = [pool.submit(_tune_one, job(c, s, i, here), *([extra] if here else []))
+                           for i, (c, s) in enumerate(batch)]
+                for out in pool.in_order(futures):
+                    if lines and not here:  # a process's generations, counted at its end
+                        tenths.update(out.state.gen + 1)
+                    commit(out)
+    finally:  # every worker is done with the staging folder
+        writer.close()
     result.tables = _assemble(parts, tables)
     return result
 

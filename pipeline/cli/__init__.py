@@ -143,9 +143,9 @@ def program(argv=None) -> None:
     done. Python would wait for the threads, run the ``atexit`` handlers, flush the streams and
     then free every object of every module, one by one; once Numba's kernels are loaded that
     last step is a good part of a short command's wall time (``docs/research/performance.md``),
-    spent on nothing the process leaves behind. So the first three are done here, in that order, and the
-    process then ends with ``os._exit``. Where Python lacks the two hooks that takes (another
-    interpreter), it ends the usual way."""
+    spent on nothing the process leaves behind. So the first three are done here, in that
+    order, and the process then ends with ``os._exit``. Where Python lacks the two hooks that
+    takes (another interpreter), it ends the usual way."""
     try:
         code = main(argv)
     except SystemExit as exc:  # --help, a parser's error, a UserError: argparse's exit
