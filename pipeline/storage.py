@@ -171,13 +171,22 @@ def _arrow_table(df: pd.DataFrame, meta: dict) -> pa.Table:
     return table.cast(schema).replace_schema_metadata(md)
 
 
+def _write_parquet(table: pa.Table, where) -> None:
+    """Parquet with dictionary encoding for the text columns only: a column of floats (a time
+    series) is almost all distinct values, and trying a dictionary for it first costs most of
+    the write and makes the file larger."""
+    text = [f.name for f in table.schema if pa.types.is_string(f.type)
+            or pa.types.is_large_string(f.type)]
+    pq.write_table(table, where, use_dictionary=text)
+
+
 def write_table(df: pd.DataFrame, path: str | os.PathLike, meta: dict) -> Path:
     """Write ``df`` to Parquet atomically, with ``meta`` as JSON in the schema metadata and,
     for every column of the registry :data:`pipeline.tables.COLUMNS`, its unit and one-line
     description as the column's field metadata (keys ``unit``, ``description``)."""
     table = _arrow_table(df, meta)
     with atomic_path(path) as tmp:
-        pq.write_table(table, tmp)
+        _write_parquet(table, tmp)
     return Path(path)
 
 
@@ -185,7 +194,7 @@ def encode_table(df: pd.DataFrame, meta: dict) -> bytes:
     """The bytes of the Parquet file that :func:`write_table` writes for ``df`` and ``meta``:
     for a table encoded in one place (a worker) and written in another."""
     sink = pa.BufferOutputStream()
-    pq.write_table(_arrow_table(df, meta), sink)
+    _write_parquet(_arrow_table(df, meta), sink)
     return sink.getvalue().to_pybytes()
 
 
