@@ -109,7 +109,8 @@ ROBUSTNESS_COLUMNS = (("controller", "run_id", "seed", "is_best", "run_fitness",
 
 
 def with_dtypes(df):
-    """``df`` with every registered column cast to its registry dtype.
+    """``df`` with every registered column cast to its registry dtype (``df`` itself when
+    every one has it already: no copy of a large table for nothing).
 
     Raises
     ------
@@ -119,6 +120,8 @@ def with_dtypes(df):
     casts = {c: COLUMNS[c].dtype for c in df.columns
              if c in COLUMNS and COLUMNS[c].dtype in ("int64", "bool")
              and str(df[c].dtype) != COLUMNS[c].dtype}
+    if not casts:
+        return df
     out = df.astype(casts)
     for c in casts:
         if not np.array_equal(out[c].to_numpy(float), df[c].to_numpy(float)):
