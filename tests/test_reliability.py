@@ -554,5 +554,6 @@ def test_a_full_disk_during_a_commit_names_the_folder_and_keeps_the_set(tiny, tm
     line = _one_line(capsys.readouterr().err)
     assert f"{folder}: cannot commit the tables of afsmc-s1: No space left on device" in line
     assert ".snapshots" not in line and ".tmp" not in line
+    assert not (folder / STAGING).exists()  # the failed run's staged parts are gone too
     monkeypatch.undo()
     _assert_tables_equal(before, _read(folder.parent))
