@@ -54,6 +54,20 @@ def test_band_limited_has_the_declared_std_and_bandwidth():
     assert r1 == pytest.approx(math.exp(-2 * math.pi * 2.0 * dt / 2), abs=2e-3)
 
 
+def test_band_limited_is_the_ar1_recursion_bit_for_bit():
+    # the stored tuning draws depend on these exact doubles: the recursion written on array
+    # rows, as the SPEC's filter reads, must give the same bits as the shipped one
+    n, dt, cutoff, std = 300, 0.01, 2.0, np.array([30.0, 10.0])
+    got = band_limited(n, dt, np.random.default_rng(7), std=tuple(std), cutoff=cutoff)
+    w = np.random.default_rng(7).standard_normal((2 * n + 1, 2))
+    a = np.exp(-2 * np.pi * cutoff * 0.5 * dt)
+    want = np.empty_like(w)
+    want[0] = w[0]
+    for j in range(1, len(w)):
+        want[j] = a * want[j - 1] + np.sqrt(1.0 - a * a) * w[j]
+    assert got.tobytes() == (want * std[None, :]).tobytes()
+
+
 def test_zero_disturbance_and_zero_noise_change_nothing():
     base = Scenario("eight", (1.0, 2.0, math.pi / 2), T=2.0)
     n = base.n

@@ -45,13 +45,20 @@ def band_limited(n: int, dt: float, rng: np.random.Generator, std=(0.0, 0.0),
     """
     std = np.asarray(std, dtype=float)
     h = 0.5 * dt
-    a = np.exp(-2 * np.pi * cutoff * h)          # AR(1) pole of the sampled low-pass filter
+    a = float(np.exp(-2 * np.pi * cutoff * h))   # AR(1) pole of the sampled low-pass filter
     w = rng.standard_normal((2 * n + 1, 2))
+    drive = np.sqrt(1.0 - a * a) * w             # scale x w[j], as one array operation
+    drive[0] = w[0]
     out = np.empty_like(w)
-    out[0] = w[0]
-    scale = np.sqrt(1.0 - a * a)
-    for j in range(1, out.shape[0]):
-        out[j] = a * out[j - 1] + scale * w[j]
+    for c in range(2):
+        # The recursion y_j = a y_(j-1) + drive_j on Python floats: the same IEEE double
+        # operations as on array rows, without an array operation per sample (a real-robot
+        # tune draws hundreds of these per run, and a row-wise loop held the GIL for most of it).
+        y, col = 0.0, drive[:, c].tolist()
+        for j, d in enumerate(col):
+            y = d if j == 0 else a * y + d
+            col[j] = y
+        out[:, c] = col
     return out * std[None, :]
 
 
