@@ -24,8 +24,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from .kernels.jitcache import njit
 from .params import AW_CLAMP
 
 TWO_PI = 2.0 * math.pi

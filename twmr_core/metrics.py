@@ -7,7 +7,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from .kernels.jitcache import njit
 
 METRIC_NAMES = (
     "rms_e_x", "rms_e_y", "rms_e_theta", "rms_e_pos",

@@ -21,8 +21,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from .kernels.jitcache import njit
 from .params import (
     P_D,
     P_GEAR,

@@ -4,9 +4,9 @@
 tiny scenario set, with the argument types every caller passes (C-contiguous float64 arrays,
 the read-only membership table of ``ControllerOptions``), so that each kernel has one
 specialisation and it is the one the tune, ``simulate`` and the bench load. The cache sits next
-to the sources (``__pycache__``, or ``NUMBA_CACHE_DIR``) and is keyed by each source file's time
-stamp and the CPU: after an edit of a kernel module, the first process recompiles what that edit
-touched.
+to the sources (``__pycache__``, or ``NUMBA_CACHE_DIR``) and is keyed by the CPU and by one digest
+of every twmr_core source the jitted code depends on (:mod:`twmr_core.kernels.jitcache`): after
+an edit of any of them, the first process recompiles every kernel, and later ones load that.
 
 Numba compiles in one thread per process, so with two or more CPUs the fast kernel and the
 reference kernel are compiled at the same time, in two child processes (``--jobs``, default:

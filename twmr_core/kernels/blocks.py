@@ -15,9 +15,9 @@ for the reference batch kernel).
 each would otherwise be a library of its own, optimised and code-generated with every loop it
 links, and then again inside ``_fast_batch``.
 
-Numba keys the cache entry of ``_fast_batch`` by this file alone, yet the entry holds the loops
-of :mod:`.fast`, :mod:`.libm` and :mod:`.limits` that it links: a commit that changes those
-loops changes this file too, or a process with an older cache goes on loading the old loops.
+The cache entry of ``_fast_batch`` holds the loops of :mod:`.fast`, :mod:`.libm` and
+:mod:`.limits` that it links; it is keyed by all of those sources (:mod:`.jitcache`), not by
+this file alone as Numba would.
 """
 
 from __future__ import annotations
@@ -25,7 +25,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from ..metrics import N_METRICS, SETTLE_FLOOR, SETTLE_FRACTION, finish_metrics
 from ..params import (
@@ -148,6 +147,7 @@ from .fast import (
     _rk4,
     _rk4_lane,
 )
+from .jitcache import njit
 from .limits import _adapt_guard, _command_limits
 
 

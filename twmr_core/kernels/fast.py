@@ -41,7 +41,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from ..controllers import (
     accel_from_torque,
@@ -82,6 +81,7 @@ from ..params import (
     N_GAINS,
     P_MOTOR_ON,
 )
+from .jitcache import njit
 from .libm import D_LIM, FASTMATH, TH_LIM, _exp, _kcos, _ksin, _sincos
 
 TWO_PI = 2.0 * math.pi

@@ -11,8 +11,10 @@ import math
 
 import numpy as np
 from llvmlite import ir
-from numba import njit, types
+from numba import types
 from numba.extending import intrinsic, overload
+
+from .jitcache import njit
 
 FASTMATH = {"contract"}  # FMA contraction only: no reassociation, IEEE NaN and inf kept
 

@@ -11,8 +11,6 @@ kernel's values bit for bit.
 
 from __future__ import annotations
 
-from numba import njit
-
 from ..controllers import adapt_guard, command_limit, limit_direction
 from .fast import (
     _FM_CONTROL,
@@ -36,6 +34,7 @@ from .fast import (
     W_W,
     W_WC,
 )
+from .jitcache import njit
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM_CONTROL, **IN_KERNEL)

@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from ..controllers import (
     accel_from_torque,
@@ -88,6 +87,7 @@ from ..params import (
 )
 from ..references import R_TH, R_V, R_W, R_X, R_Y
 from ..results import LOG_BETA0, N_LOG
+from .jitcache import njit
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
