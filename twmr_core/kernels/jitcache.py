@@ -32,6 +32,8 @@ from numba.core import caching
 __all__ = ["DependencyStampLocator", "jitted_sources", "njit", "sources_digest"]
 
 PACKAGE = Path(__file__).resolve().parent.parent  # twmr_core/
+# Numba's list of cache locators, tried in turn (named _CacheImpl in older Numba releases)
+_IMPL = getattr(caching, "CacheImpl", None) or caching._CacheImpl
 _MARK = "jitcache import njit"  # how a module with jitted code takes its decorator
 # "from .x import a, b" or "from . import (a,\n b)" (groups 1-3), "import twmr_core.x" (group 4)
 _IMPORT = re.compile(r"^[ \t]*(?:from[ \t]+(\.*)([\w.]*)[ \t]+import[ \t]+(\([^)]*\)|[^\n]*)"
@@ -114,7 +116,7 @@ class DependencyStampLocator(caching._CacheLocator):
             Path(py_file).resolve().relative_to(PACKAGE)
         except (OSError, ValueError):
             return None
-        for other in caching.CacheImpl._locator_classes:
+        for other in _IMPL._locator_classes:
             if other is not cls:
                 inner = other.from_function(py_func, py_file)
                 if inner is not None:
@@ -134,5 +136,5 @@ class DependencyStampLocator(caching._CacheLocator):
         return self._inner.get_disambiguator()
 
 
-if DependencyStampLocator not in caching.CacheImpl._locator_classes:
-    caching.CacheImpl._locator_classes.insert(0, DependencyStampLocator)
+if DependencyStampLocator not in _IMPL._locator_classes:
+    _IMPL._locator_classes.insert(0, DependencyStampLocator)
