@@ -348,7 +348,7 @@ def test_no_two_compiled_kernels_share_a_python_function():
     """Numba's on-disk cache keys an entry by the Python function and the signature, not by the
     compile flags: two compiled dispatchers of one function (libm._exp with and without FMA
     contraction, say) would load each other's machine code from the cache. A function may have
-    other dispatchers only if they are IR-inlined (inline="always"), never compiled apart."""
+    other dispatchers only if they are IR-inlined (inline="always") or not cached."""
     from numba.core.registry import CPUDispatcher
 
     from twmr_core import controllers, metrics, model
@@ -357,7 +357,8 @@ def test_no_two_compiled_kernels_share_a_python_function():
     compiled = {}
     for mod in (controllers, metrics, model, libm, fast, blocks, reference):
         for obj in vars(mod).values():
-            if isinstance(obj, CPUDispatcher) and obj.targetoptions.get("inline") != "always":
+            if (isinstance(obj, CPUDispatcher) and obj.targetoptions.get("inline") != "always"
+                    and type(obj._cache).__name__ != "NullCache"):
                 compiled.setdefault(obj.py_func, set()).add(id(obj))
     assert len(compiled) > 20
     assert [f.__qualname__ for f, ids in compiled.items() if len(ids) > 1] == []

@@ -55,30 +55,23 @@ def _edit(path: Path, old: str, new: str):
 
 
 def test_an_edit_of_an_imported_module_reaches_a_cached_caller(tmp_path):
+    """Same sources: the second process loads the entry the first wrote (nothing compiled).
+    After an edit of libm.py alone, the third compiles again and returns the new constant."""
     root = _copy_package(tmp_path)
     (root / "twmr_core" / "probe.py").write_text(_PROBE)
     cache = tmp_path / "cache"
-    run = "from twmr_core.probe import probe; print(repr(probe()))"
-    assert _fresh(root, cache, run) == "709.782712893384"
-    assert any(cache.rglob("probe.probe-*.nbi"))  # the entry the next process would load
+    run = ("from numba.core import event\n"
+           "rec = event.RecordingListener()\n"
+           "event.register('numba:compile', rec)\n"
+           "from twmr_core.probe import probe\n"
+           "value = probe()\n"
+           "print(repr(value), sum(1 for _, e in rec.buffer if e.is_end))")
+    assert _fresh(root, cache, run) == "709.782712893384 1"
+    assert any(cache.rglob("probe.probe-*.nbi"))
+    assert _fresh(root, cache, run) == "709.782712893384 0"
     _edit(root / "twmr_core" / "kernels" / "libm.py", "EXP_HI = 709.782712893384",
           "EXP_HI = 700.5")
-    assert _fresh(root, cache, run) == "700.5"
-
-
-def test_an_unchanged_tree_loads_from_the_cache(tmp_path):
-    """The stamp is stable: a second process with the same sources compiles nothing."""
-    root = _copy_package(tmp_path)
-    (root / "twmr_core" / "probe.py").write_text(_PROBE)
-    cache = tmp_path / "cache"
-    count = ("from numba.core import event\n"
-             "rec = event.RecordingListener()\n"
-             "event.register('numba:compile', rec)\n"
-             "from twmr_core.probe import probe\n"
-             "probe()\n"
-             "print(sum(1 for _, e in rec.buffer if e.is_end))")
-    assert _fresh(root, cache, count) == "1"
-    assert _fresh(root, cache, count) == "0"
+    assert _fresh(root, cache, run) == "700.5 1"
 
 
 def _ast_imports(path: Path) -> set[Path]:

@@ -145,18 +145,14 @@ def _tri(x, a, c, inv_ba, inv_cb):
     return mu if mu > 0.0 else 0.0
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, forceinline=True, **IN_KERNEL)
-def _exp_fm(x):
-    """libm._exp with the loops' flags, IR-inlined here once and inlined by LLVM (forceinline:
-    the alwaysinline attribute) into each call site, rather than re-typed at every site."""
-    return _exp(x)
-
-
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM_CONTROL, forceinline=True,
-      **IN_KERNEL)
-def _exp_control(x):
-    """libm._exp without contraction: a function of its own (the cache keys by function)."""
-    return _exp(x)
+# libm._exp compiled with the loops' flags and with none, each inlined by LLVM (forceinline:
+# the alwaysinline attribute) into its call sites rather than re-typed at every site. Not cached:
+# one Python function with two flag sets must not share cache entries, and the loops that call
+# them hold their code in their own entries.
+_exp_fm = njit(nogil=True, error_model="numpy", fastmath=_FM, forceinline=True, **IN_KERNEL)(
+    getattr(_exp, "py_func", _exp))
+_exp_control = njit(nogil=True, error_model="numpy", fastmath=_FM_CONTROL, forceinline=True,
+                    **IN_KERNEL)(getattr(_exp, "py_func", _exp))
 
 
 # The helpers below are inlined into the SIMD loops and take and return scalars only (an array

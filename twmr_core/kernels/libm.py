@@ -97,10 +97,9 @@ def _sincos(x):
     return cs, sn
 
 
-# inline="always": this one is past LLVM's own inlining threshold, and a call in a loop
-# body stops the vectoriser (kernels.fast IR-inlines it into one small function per flag set,
-# which LLVM then inlines by force)
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=FASTMATH, inline="always")
+# kernels.fast compiles this one once per flag set, and LLVM inlines those by force: it is past
+# LLVM's own inlining threshold, and a call in a loop body stops the vectoriser
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=FASTMATH)
 def _exp(x):
     """exp x, branch-free: Cody-Waite reduction, degree-13 Taylor polynomial (Estrin), 2^k from
     its bits."""
