@@ -8,9 +8,10 @@ Each run is :func:`pipeline.api.minimize` of the registry's algorithm for ``exp.
 (:mod:`pipeline.study.algorithms`), with a :class:`pipeline.api.Checkpoint` per run and a
 progress bar as its callbacks; this module adds the tables, the folder's lock and the summary.
 The runs of a batch go side by side on the workers (:mod:`pipeline.runpool`): each computes
-its run and that run's table rows (:func:`_tune_one`, writing only its own checkpoint), and
-this process commits them, one run at a time in the batch's order, through the table set's one
-writer (:class:`pipeline.tableset.TableWriter`).
+its run and that run's table rows, encoded as Parquet parts (:func:`_tune_one`, writing only
+its own checkpoint and its parts' staged files), and this process commits them, one run at a
+time in the batch's order, through the table set's one writer
+(:class:`pipeline.tableset.TableWriter`), which then only renames the parts into place.
 """
 
 from __future__ import annotations
@@ -35,7 +36,6 @@ from .errors import UserError
 from .parallel import BatchEvaluator
 from .replay import metric_row, simulate_on, trajectory_frame
 from .resources import check_run_memory
-from .robustness import SUCCESS_TOL
 from .runpool import RunPool, StopWhenSet, split_jobs
 from .storage import provenance, remove_stale_temporaries
 from .study import final_pick, selection
@@ -65,6 +65,7 @@ from .tables import (
 from .tableset import (
     TableSetError,
     TableWriter,
+    encode_parts,
     has_tables,
     remove_old_snapshots,
     repair_current,
@@ -151,6 +152,8 @@ def _run_tables(exp: Experiment, rid: str, res: RunState, scenarios: list,
         out["pareto"] = pareto
     if held_out:
         val, _ = _metric_rows(exp, rid, res, held_out, trajectories=False)
+        from .robustness import SUCCESS_TOL  # the robustness study's tolerance, not its code
+
         val["success"] = (val["final_e_pos"] < SUCCESS_TOL) & ~val["diverged"].astype(bool)
         out["validation"] = val
     if exp.final_pick.active:  # an unfinished run has no pick yet: no rows
@@ -217,8 +220,8 @@ def reference_fitness(exp: Experiment, controller: str, evaluator) -> tuple[floa
 
 def _mark_chosen(exp: Experiment, parts: list, controller: str) -> dict:
     """Set the ``chosen`` flag of ``controller``'s runs among ``parts`` (each run's tables, in
-    run order) by :func:`pipeline.study.selection.chosen_flags`; returns {run_id: {'runs':
-    frame}} of the earlier runs whose flag changed, to be committed again."""
+    run order) by :func:`pipeline.study.selection.chosen_flags`; returns {run_id: flag} of the
+    runs whose flag changed, whose runs part is to be committed again."""
     mine = [p for p in parts if p["runs"].controller.iloc[0] == controller]
     runs = pd.concat([p["runs"] for p in mine], ignore_index=True)
     picks = ([p["final_pick"] for p in mine if "final_pick" in p and len(p["final_pick"])]
@@ -229,7 +232,7 @@ def _mark_chosen(exp: Experiment, parts: list, controller: str) -> dict:
     for p, flag in zip(mine, flags, strict=True):
         if bool(p["runs"].chosen.iloc[0]) != flag:
             p["runs"] = p["runs"].assign(chosen=flag)
-            changed[p["runs"].run_id.iloc[0]] = {"runs": p["runs"]}
+            changed[p["runs"].run_id.iloc[0]] = flag
     return changed
 
 
@@ -342,9 +345,11 @@ class _RunJob:
     position: int | None = None  # the bar's line among the runs side by side
     # On a cluster the worker may not see this machine's files: the checkpoint travels with
     # the run instead (``shipped``: the state read from it here, or None), and the worker
-    # hands back the final one for this process to write.
+    # hands back the final one for this process to write; so do the run's table parts.
     ship: bool = False
     shipped: RunState | None = None
+    meta: dict = field(default_factory=dict)  # the provenance stored in each table part
+    staging: Path | None = None  # where the parts are staged (TableWriter.staging), or None
 
 
 @dataclass
@@ -354,6 +359,8 @@ class _RunOutcome:
     rid: str
     state: RunState
     parts: dict          # table name -> this run's rows, typed
+    encoded: dict        # table name -> those rows as a pipeline.tableset.Part (not runs)
+    runs_parts: dict     # the runs row as a Part with chosen False and with chosen True
     reference: tuple     # (fitness, diverged) of the thesis gains for the run's controller
     t_run: float         # its wall time [s]
     checkpoint: dict | None = None  # a shipped run's last checkpoint, to be written here
@@ -376,11 +383,21 @@ class _ShippedCheckpoint(Callback):
         self.saved = state.to_state()
 
 
-def _tune_one(job: _RunJob, extra_callbacks=()) -> _RunOutcome:
-    """One run of the batch and the rows it contributes to every table; writes nothing but the
-    run's checkpoint (the caller commits). A top-level function: a worker process runs it."""
+def _bar(job: _RunJob, rid: str):
+    """The run's tqdm bar (a context manager), or a context of None when the run shows none:
+    tqdm is then not even imported (a log's run, a worker process's)."""
+    if not job.bar:
+        return nullcontext(None)
     from tqdm.auto import tqdm
 
+    return tqdm(total=job.exp.ga.generations, desc=rid, unit="gen", disable=None,
+                file=sys.stderr, dynamic_ncols=True, leave=True, position=job.position)
+
+
+def _tune_one(job: _RunJob, extra_callbacks=()) -> _RunOutcome:
+    """One run of the batch and the rows it contributes to every table, encoded as parts;
+    writes nothing but the run's checkpoint and the parts' staged files (the caller commits).
+    A top-level function: a worker process runs it."""
     exp, controller, seed = job.exp, job.controller, job.seed
     t_run = time.perf_counter()
     rid = run_id(controller, seed)
@@ -396,20 +413,25 @@ def _tune_one(job: _RunJob, extra_callbacks=()) -> _RunOutcome:
                           exp.nominal, exp.options, **split)) as sel_eval):
         reference = reference_fitness(exp, controller, evaluator)
         problem = Problem(exp, controller, ExperimentFitness(exp, evaluator), run_key=run_key(exp))
-        with tqdm(total=exp.ga.generations, desc=rid, unit="gen",
-                  disable=None if job.bar else True, file=sys.stderr, dynamic_ncols=True,
-                  leave=True, position=job.position) as bar:
+        with _bar(job, rid) as bar:
             path = job.out_dir / "checkpoints" / f"{rid}.pkl"
             ckpt = (_ShippedCheckpoint(job.shipped, path, job.resume) if job.ship
                     else Checkpoint(path, job.resume))
+            shown = [Progress(bar)] if bar is not None else []
             res = minimize(problem, job.algorithm, seed=seed, stop_after=job.stop_after,
-                           callbacks=[ckpt, Progress(bar), *extra_callbacks]).state
+                           callbacks=[ckpt, *shown, *extra_callbacks]).state
         picked = (None if sel_eval is None or not res.finished
                   else final_pick.select(exp, res, sel_eval, rid))
     parts = _typed(_run_tables(exp, rid, res, nominal_scenarios(exp), held_out, picked),
                    tables)
-    return _RunOutcome(rid, res, parts, reference, time.perf_counter() - t_run,
-                       ckpt.saved if job.ship else None)
+    encoded = encode_parts(job.out_dir, rid, {t: df for t, df in parts.items() if t != "runs"},
+                           job.meta, job.staging)
+    # the chosen flag is set across the controller's runs by the committing process, maybe
+    # more than once (_mark_chosen): the row is encoded here with either value
+    runs_parts = {flag: encode_parts(job.out_dir, rid, {"runs": parts["runs"].assign(chosen=flag)},
+                                     job.meta)["runs"] for flag in (False, True)}
+    return _RunOutcome(rid, res, parts, encoded, runs_parts, reference,
+                       time.perf_counter() - t_run, ckpt.saved if job.ship else None)
 
 
 def _tune_runs(exp: Experiment, out_dir: Path, algorithm, t0: float, *, n_jobs, backend,
@@ -417,7 +439,7 @@ def _tune_runs(exp: Experiment, out_dir: Path, algorithm, t0: float, *, n_jobs, 
     """Every run of ``exp``, each committed to ``out_dir``'s table set in the batch's order
     (the caller holds the folder's lock). With more than one run and ``n_jobs`` > 1 the runs
     go side by side on the backend's workers (:mod:`pipeline.runpool`); only this process
-    commits."""
+    commits, each run's parts as its worker encoded them."""
     key = run_key(exp)
     held_out = validation_scenarios(exp)
     result = TuneResult(exp, out_dir)
@@ -426,6 +448,7 @@ def _tune_runs(exp: Experiment, out_dir: Path, algorithm, t0: float, *, n_jobs, 
                                bool(held_out), exp.final_pick.active)
     writer = TableWriter(out_dir, tuple(tables))
     parts = []
+    runs_parts = {}  # run_id -> its runs row encoded with each value of chosen
     meta = provenance(exp.to_dict(), experiment=exp.name, config_hash=exp.config_hash(),
                       run_key=key, operators=exp.ga.as_dict(),
                       execution={"n_jobs": n_jobs, "backend": backend},
@@ -440,16 +463,18 @@ def _tune_runs(exp: Experiment, out_dir: Path, algorithm, t0: float, *, n_jobs, 
               f"({', '.join(exp.controllers)} x {len(exp.seeds)} seeds) of "
               f"{exp.ga.generations} generations into {out_dir}", file=sys.stderr, flush=True)
     tenths = _TenthLines(len(batch) * exp.ga.generations, t0)
+    ship = side > 1 and backend == "dask"
+    staging = None if ship else writer.staging()
 
     def job(c, s, i, in_process):
         n, how = (n_jobs, backend) if side == 1 else (inner, "threading")
-        ship = side > 1 and backend == "dask"
         path = out_dir / "checkpoints" / f"{run_id(c, s)}.pkl"
         return _RunJob(exp, algorithm, c, s, out_dir, resume, stop_after, n, how,
                        scheduler if how == "dask" else None,
                        bar=progress and in_process, position=None if side == 1 else i % side,
                        ship=ship, shipped=(load_checkpoint(path) if ship and resume
-                                           and path.exists() else None))
+                                           and path.exists() else None),
+                       meta=meta, staging=staging)
 
     def commit(out: _RunOutcome):
         rid, res = out.rid, out.state
@@ -459,31 +484,37 @@ def _tune_runs(exp: Experiment, out_dir: Path, algorithm, t0: float, *, n_jobs, 
         result.reference_diverged.setdefault(res.controller, out.reference[1])
         result.runs[rid] = res
         parts.append(out.parts)
-        rewrite = _mark_chosen(exp, parts, res.controller)
-        rewrite.pop(rid, None)  # this run's parts are written anyway
+        runs_parts[rid] = out.runs_parts
+        rewrite = {r: {"runs": runs_parts[r][flag]}
+                   for r, flag in _mark_chosen(exp, parts, res.controller).items() if r != rid}
+        encoded = {**out.encoded,
+                   "runs": out.runs_parts[bool(out.parts["runs"].chosen.iloc[0])]}
         result.wall_s = time.perf_counter() - t0
         if "ref_point" in res.algo_state:
             ref_points[rid] = list(res.algo_state["ref_point"])
-        writer.commit(rid, parts[-1], {**meta, "reference_fitness": result.reference_fitness,
-                                       "batch_wall_s": result.wall_s,
-                                       **({"ref_points": ref_points} if ref_points else {})},
+        writer.commit(rid, encoded, {**meta, "reference_fitness": result.reference_fitness,
+                                   "batch_wall_s": result.wall_s,
+                                   **({"ref_points": ref_points} if ref_points else {})},
                       rewrite)
         if lines:
             print(_finished_line(rid, res, out.t_run), file=sys.stderr, flush=True)
 
-    if side == 1:
-        for i, (c, s) in enumerate(batch):
-            commit(_tune_one(job(c, s, i, True), [Progress(tenths)] if lines else []))
-    else:
-        with RunPool(side, backend, scheduler) as pool:
-            here = pool.in_process
-            extra = [StopWhenSet(pool.cancel), *([Progress(tenths)] if lines else [])]
-            futures = [pool.submit(_tune_one, job(c, s, i, here), *([extra] if here else []))
-                       for i, (c, s) in enumerate(batch)]
-            for out in pool.in_order(futures):
-                if lines and not here:  # a worker process's generations, counted at its end
-                    tenths.update(out.state.gen + 1)
-                commit(out)
+    try:
+        if side == 1:
+            for i, (c, s) in enumerate(batch):
+                commit(_tune_one(job(c, s, i, True), [Progress(tenths)] if lines else []))
+        else:
+            with RunPool(side, backend, scheduler) as pool:
+                here = pool.in_process
+                extra = [StopWhenSet(pool.cancel), *([Progress(tenths)] if lines else [])]
+                futures = [pool.submit(_tune_one, job(c, s, i, here), *([extra] if here else []))
+                           for i, (c, s) in enumerate(batch)]
+                for out in pool.in_order(futures):
+                    if lines and not here:  # a process's generations, counted at its end
+                        tenths.update(out.state.gen + 1)
+                    commit(out)
+    finally:  # every worker is done with the staging folder
+        writer.close()
     result.tables = _assemble(parts, tables)
     return result
 
