@@ -2,8 +2,8 @@
 
 Numba stamps the cache entry of a jitted function with its own source file only, yet the machine
 code of a kernel holds what it calls and inlines from other modules (``blocks._fast_batch``
-the loops of :mod:`.fast`, :mod:`.libm` and :mod:`.limits`; ``reference._run`` the control laws
-of :mod:`twmr_core.controllers`) and the module constants it reads (:mod:`twmr_core.params`).
+holds the loops of :mod:`.fast`, :mod:`.libm` and :mod:`.limits`, ``reference._run`` the control
+laws of :mod:`twmr_core.controllers`) and the module constants it reads (:mod:`twmr_core.params`).
 After an edit of one of those, a process would load the old kernel from a filled cache.
 
 Importing this module puts :class:`DependencyStampLocator` first among Numba's cache locators:
