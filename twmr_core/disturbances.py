@@ -54,9 +54,10 @@ def band_limited(n: int, dt: float, rng: np.random.Generator, std=(0.0, 0.0),
         # The recursion y_j = a y_(j-1) + drive_j on Python floats: the same IEEE double
         # operations as on array rows, without an array operation per sample (a real-robot
         # tune draws hundreds of these per run, and a row-wise loop held the GIL for most of it).
-        y, col = 0.0, drive[:, c].tolist()
-        for j, d in enumerate(col):
-            y = d if j == 0 else a * y + d
+        col = drive[:, c].tolist()
+        y = col[0]
+        for j in range(1, len(col)):
+            y = a * y + col[j]
             col[j] = y
         out[:, c] = col
     return out * std[None, :]
