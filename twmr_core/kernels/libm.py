@@ -103,8 +103,11 @@ def _sincos(x):
 def _exp(x):
     """exp x, branch-free: Cody-Waite reduction, degree-13 Taylor polynomial (Estrin), 2^k from
     its bits."""
-    xc = x if x > -746.0 else -746.0  # also maps NaN to a safe table index
-    xc = xc if xc < 710.0 else 710.0
+    # outside [EXP_LO, EXP_HI] (and for NaN) the result is 0, inf or x, selected at the end:
+    # the lanes there compute on 0 instead of x, because at x < EXP_LO the scaling below
+    # underflows, and a subnormal result costs a microcode assist per vector operation (the
+    # NPID gain of a saturated run: most of its steps)
+    xc = x if (x >= EXP_LO) & (x <= EXP_HI) else 0.0
     k = np.floor(xc * LOG2E + 0.5)
     r = (xc - k * LN2_HI) - k * LN2_LO
     # the Taylor polynomial 1 + r + r^2 q(r), q of degree 11 by Estrin's scheme: a dependent
@@ -120,8 +123,8 @@ def _exp(x):
     q = (q0 + r2 * q1) + r4 * ((q2 + r2 * q3) + r4 * (q4 + r2 * q5))
     p = 1.0 + (r + r2 * q)
     # 2^k; near the ends of the range scale in two steps, so that p 2^k may be subnormal or
-    # close to the largest double without a spurious 0 or inf (k is in -1076 .. 1024 after the
-    # clamp, so kk stays a normal exponent)
+    # close to the largest double without a spurious 0 or inf (k is in -1076 .. 1024 for xc
+    # in [EXP_LO, EXP_HI], so kk stays a normal exponent)
     ki = int(k)
     lo = ki < -1000
     hi = ki > 1000
