@@ -273,6 +273,7 @@ def test_the_step_loops_are_vectorised():
     fz = blocks._membership(TABLE_4_1)
     cp = blocks._consts(ControllerOptions().to_array(), RobotParams().to_array(),
                       RobotParams().to_array(), 1e-3)
+    cp[fast.CP_NL] = B
     rs = (0.1, 0.2, 0.3, 1.0, 0.1, 0.9, 0.4)
     calls = [(fast._control, (m, m.copy(), gb, cp, 3, 0.003)),
              (fast._rk4, (m, m.copy(), cp, (0.0,) * 6)),

@@ -98,6 +98,7 @@ from .fast import (
     CP_MD_N,
     CP_MD_P,
     CP_NF,
+    CP_NL,
     CP_R_N,
     CP_RL_N,
     CP_SMC_K1,
@@ -114,6 +115,7 @@ from .fast import (
     NFZ,
     NG,
     NW,
+    VW,
     W_B1,
     W_B2,
     W_BAND,
@@ -230,7 +232,8 @@ def _finish(m, i, n_done, dt, diverged, penalty, met):
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _run_block(ctrl, gb, nvalid, fz, cp, q0, n, ref, dist, penalty, out, redo):
-    """Simulate the BLOCK lanes of ``gb`` on one scenario. Lane i < nvalid writes its metrics to
+    """Simulate the lanes of ``gb`` on one scenario (the loops run over the first ``cp[CP_NL]``
+    of the BLOCK, the rest stay idle). Lane i < nvalid writes its metrics to
     ``out[i]``, or sets ``redo[i]`` (``redo`` has nvalid entries) if it left the polynomials'
     range (the caller re-runs it with the reference kernel)."""
     B = BLOCK
@@ -374,6 +377,9 @@ def _fast_batch(ctrl, gains, copt, mf, nom, plants, q0s, dts, ns, refs, dists, o
         cnt = min(BLOCK, n_ind - lo)
         _fill_gains(gains, lo, cnt, copt[C_AW_TT], gb)
         cp = _consts(copt, nom, plants[s], dts[s])
+        # the loops run over the lanes in use, whole vectors (a lane's run does not depend on
+        # the others, nor on how many run beside it)
+        cp[CP_NL] = min(BLOCK, (cnt + VW - 1) // VW * VW)
         _run_block(ctrl, gb, cnt, fz, cp, q0s[s], ns[s], refs[s], dists[s], penalty, res,
                    redo[lo:lo + cnt, s])
         for i in range(cnt):

@@ -9,9 +9,11 @@ definition; this one must agree with it to rounding.
 How it is fast
 --------------
 - Structure of arrays in fixed blocks of ``BLOCK`` individuals: every per-individual quantity is
-  one row of a flat work buffer at a compile-time offset, and each loop runs over the ``BLOCK``
-  lanes with a constant trip count, so that LLVM emits SIMD code across individuals. The
-  reference samples (``refs``, with cos/sin of theta_r) are shared by the population.
+  one row of a flat work buffer at a compile-time offset, and each loop runs over the block's
+  lanes in use rounded up to whole vectors (``cp[CP_NL]``, a multiple of ``VW``), so that LLVM
+  emits SIMD code across individuals and a block of a few individuals (a final pick's
+  candidates, one reference gain set) does not pay for 32. The reference samples (``refs``,
+  with cos/sin of theta_r) are shared by the population.
 - Short loops. The step is latency-bound (exponentials, sine and cosine, divisions in one
   chain), so it is split into loops passing values through scratch rows, which the CPU overlaps
   across lanes; where no value an FMA contraction reaches crosses, a split keeps the operations
@@ -128,7 +130,10 @@ CP_BETA0 = 30  # 14 slots: beta-hat(0) of sigma*_1 rules 1..7, then of sigma*_2
 # command limits |v_c|, |omega_c| and their steps per dt (inf: off), the adaptation's freeze
 # flag and box (see kernels.limits)
 CP_VMAX, CP_WMAX, CP_DVMAX, CP_DWMAX, CP_FREEZE, CP_BMIN, CP_BMAX = range(44, 51)
-N_CP = 51
+# the lanes the loops run over: the block's lanes in use, rounded up to a multiple of VW
+CP_NL = 51
+N_CP = 52
+VW = 8  # the doubles of an AVX-512 vector (two AVX2 ones)
 # Membership table, per (output, rule): a, c, 1/(b - a), 1/(c - b) (see ``_membership``).
 NFZ = 4
 _HUGE = 1e300
@@ -228,10 +233,11 @@ def _law_afsmc(mi, mo, gb, fz, cp, rs):
     Returns the number of lanes whose heading is beyond the range of ``_sincos``.
     """
     B = BLOCK
+    nl = int(cp[CP_NL])
     x_r, y_r, th_r, v_r, w_r, cr, sr = rs
     den_eps, dtg1, dtg2 = cp[CP_DEN_EPS], cp[CP_DTG1], cp[CP_DTG2]
     nfix = np.int64(0)  # lanes whose |theta| is beyond the sine/cosine reduction
-    for i in range(B):
+    for i in range(nl):
         th = mi[W_TH * B + i]
         big = abs(th) > TH_LIM
         mo[W_FIXK * B + i] = 1.0 if big else 0.0
@@ -247,7 +253,7 @@ def _law_afsmc(mi, mo, gb, fz, cp, rs):
         mo[W_YE * B + i] = y_e
         mo[W_CE * B + i] = cos_e
         mo[W_SE * B + i] = sin_e
-    for i in range(B):
+    for i in range(nl):
         x_e = mo[W_XE * B + i]
         y_e = mo[W_YE * B + i]
         den, ss1, ss2, a1, a2, gfire = sliding_terms(
@@ -259,7 +265,7 @@ def _law_afsmc(mi, mo, gb, fz, cp, rs):
         mo[W_A2 * B + i] = a2
         mo[W_IDEN * B + i] = inv_den
         mo[W_GUARD * B + i] = mi[W_GUARD * B + i] + gfire
-    for i in range(B):
+    for i in range(nl):
         ss1 = -gb[G_L1SQ * B + i] * mo[W_XE * B + i]
         f1, n0, n1, n2, n3, n4, n5, n6 = _fuzzy(
             ss1, dtg1,
@@ -281,7 +287,7 @@ def _law_afsmc(mi, mo, gb, fz, cp, rs):
         mo[(W_B1 + 5) * B + i] = n5
         mo[(W_B1 + 6) * B + i] = n6
         mo[W_VC * B + i] = afsmc_law(mo[W_VEQ * B + i], f1, gb[G_K1 * B + i], ss1)
-    for i in range(B):
+    for i in range(nl):
         ss2 = mo[W_SS2 * B + i]
         f2, n0, n1, n2, n3, n4, n5, n6 = _fuzzy(
             ss2, dtg2,
@@ -311,10 +317,11 @@ def _law_afsmc(mi, mo, gb, fz, cp, rs):
 def _law_smc(mi, mo, gb, fz, cp, rs):
     """Steps 1-2 for every lane, SMC with the exponential reaching law (Appendix A4)."""
     B = BLOCK
+    nl = int(cp[CP_NL])
     x_r, y_r, th_r, v_r, w_r, cr, sr = rs
     den_eps, alpha, smc_k1, smc_k2 = cp[CP_DEN_EPS], cp[CP_ALPHA], cp[CP_SMC_K1], cp[CP_SMC_K2]
     nfix = np.int64(0)  # lanes whose |theta| is beyond the sine/cosine reduction
-    for i in range(B):
+    for i in range(nl):
         th = mi[W_TH * B + i]
         big = abs(th) > TH_LIM
         mo[W_FIXK * B + i] = 1.0 if big else 0.0
@@ -343,9 +350,10 @@ def _law_smc(mi, mo, gb, fz, cp, rs):
 def _law_kanayama(mi, mo, gb, fz, cp, rs):
     """Steps 1-2 for every lane, Kanayama et al. (1990)."""
     B = BLOCK
+    nl = int(cp[CP_NL])
     x_r, y_r, th_r, v_r, w_r, cr, sr = rs
     nfix = np.int64(0)  # lanes whose |theta| is beyond the sine/cosine reduction
-    for i in range(B):
+    for i in range(nl):
         th = mi[W_TH * B + i]
         big = abs(th) > TH_LIM
         mo[W_FIXK * B + i] = 1.0 if big else 0.0
@@ -377,6 +385,7 @@ def _control(mi, mo, gb, cp, k, t):
     any split keeps the operations, and short loops overlap across lanes.
     """
     B = BLOCK
+    nl = int(cp[CP_NL])
     dt = cp[CP_DT]
     nf, inv_fd, inv_2d2 = cp[CP_NF], cp[CP_INV_FD], cp[CP_INV_2D2]
     md_n, r_n, m_n, rl_n, i_n = cp[CP_MD_N], cp[CP_R_N], cp[CP_M_N], cp[CP_RL_N], cp[CP_I_N]
@@ -385,14 +394,14 @@ def _control(mi, mo, gb, cp, k, t):
     inv_rp, l_p = cp[CP_INV_RP], cp[CP_L_P]
     first = k == 0
     # the NPID gains g(ev), g(ew): the exponentials' long chains, overlapped across lanes
-    for i in range(B):
+    for i in range(nl):
         ev = mo[W_VC * B + i] - mi[W_V * B + i]
         mo[W_GV * B + i] = _exp_control(npid_exponent(ev, inv_2d2, True))
-    for i in range(B):
+    for i in range(nl):
         ew = mo[W_WC * B + i] - mi[W_W * B + i]
         mo[W_GW * B + i] = _exp_control(npid_exponent(ew, inv_2d2, True))
     # 3. NPID on the velocity errors, filtered derivative N s / (s + N): one loop per channel
-    for i in range(B):
+    for i in range(nl):
         ev = mo[W_VC * B + i] - mi[W_V * B + i]
         evp = ev if first else mi[W_EVP * B + i]
         iv, dv = npid_update(ev, evp, mi[W_IV * B + i], mi[W_DV * B + i], mo[W_GV * B + i], dt,
@@ -402,7 +411,7 @@ def _control(mi, mo, gb, cp, k, t):
         mo[W_EVP * B + i] = ev
         mo[W_UV * B + i] = pid_output(gb[G_KP1 * B + i], gb[G_KI1 * B + i], gb[G_KD1 * B + i],
                                       ev, iv, dv)
-    for i in range(B):
+    for i in range(nl):
         ew = mo[W_WC * B + i] - mi[W_W * B + i]
         ewp = ew if first else mi[W_EWP * B + i]
         iw, dw = npid_update(ew, ewp, mi[W_IW * B + i], mi[W_DW * B + i], mo[W_GW * B + i], dt,
@@ -412,7 +421,7 @@ def _control(mi, mo, gb, cp, k, t):
         mo[W_EWP * B + i] = ew
         mo[W_UW * B + i] = pid_output(gb[G_KP2 * B + i], gb[G_KI2 * B + i], gb[G_KD2 * B + i],
                                       ew, iw, dw)
-    for i in range(B):
+    for i in range(nl):
         v = mi[W_V * B + i]
         w = mi[W_W * B + i]
         u_v = mo[W_UV * B + i]
@@ -442,7 +451,7 @@ def _control(mi, mo, gb, cp, k, t):
         mo[W_EFF * B + i] = mi[W_EFF * B + i] + (tr * tr + tl * tl) * dt
         mo[W_TA * B + i] = (tr + tl) * inv_rp
         mo[W_TB * B + i] = l_p * (tr - tl) * inv_rp
-    for i in range(B):
+    for i in range(nl):
         # 5. metrics of sample k; the settling time is tracked online (see blocks._finish)
         e_x = mo[W_EX * B + i]
         e_y = mo[W_EY * B + i]
@@ -534,13 +543,14 @@ def _rk4(mi, mo, cp, ds):
     new state goes to ``mo``. Returns (#lanes with a stage rotation beyond D_LIM, #lanes that
     diverged); the caller redoes the former with ``_rk4_lane``."""
     B = BLOCK
+    nl = int(cp[CP_NL])
     du0, dw0, du1, dw1, du2, dw2 = ds
     dt, h2, dt6 = cp[CP_DT], cp[CP_H2], cp[CP_DT6]
     d_p, md_p, inv_m, inv_i = cp[CP_D_P], cp[CP_MD_P], cp[CP_INV_MP], cp[CP_INV_IP]
     mx = cp[CP_MAX_STATE]
     nbig = np.int64(0)  # integer counts: a float sum would not vectorise without reassociation
     ndead = np.int64(0)
-    for i in range(B):
+    for i in range(nl):
         xn, yn, thn, vn, wn, big = _rk4_math(
             True, mi[W_X * B + i], mi[W_Y * B + i], mi[W_TH * B + i], mi[W_V * B + i],
             mi[W_W * B + i], mo[W_C * B + i], mo[W_S * B + i], mo[W_TA * B + i],

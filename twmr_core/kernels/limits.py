@@ -20,6 +20,7 @@ from .fast import (
     CP_DVMAX,
     CP_DWMAX,
     CP_FREEZE,
+    CP_NL,
     CP_VMAX,
     CP_WMAX,
     IN_KERNEL,
@@ -43,8 +44,9 @@ def _command_limits(mi, mo, cp, first):
     previous limited one (the same rows of ``mi``; the measured speeds at k = 0), and record the
     direction in which each limit acted in rows W_CV, W_CW."""
     B = BLOCK
+    nl = int(cp[CP_NL])
     v_max, w_max, dv_max, dw_max = cp[CP_VMAX], cp[CP_WMAX], cp[CP_DVMAX], cp[CP_DWMAX]
-    for i in range(B):
+    for i in range(nl):
         v_raw = mo[W_VC * B + i]
         w_raw = mo[W_WC * B + i]
         v_c = command_limit(v_raw, mi[W_V * B + i] if first else mi[W_VC * B + i], dv_max,
@@ -63,10 +65,11 @@ def _adapt_guard(mi, mo, cp):
     after them in ``mo``, before them in ``mi``) that push a command into an acting limit, then
     clip every weight to the box (``controllers.adapt_guard``)."""
     B = BLOCK
+    nl = int(cp[CP_NL])
     freeze = cp[CP_FREEZE] > 0.5
     lo, hi = cp[CP_BMIN], cp[CP_BMAX]
     for j in range(7):  # the lanes innermost, so that the loop over them vectorises
-        for i in range(B):
+        for i in range(nl):
             s_r = mo[W_SR * B + i] if freeze else 0.0
             s_l = mo[W_SL * B + i] if freeze else 0.0
             cv = mo[W_CV * B + i] if freeze else 0.0
