@@ -144,6 +144,25 @@ def test_disturbance_plant_mismatch_and_other_horizons():
     assert fast_out[0, :, IDX["n_samples"]].tolist() == [2001, 1501, 1501]
 
 
+@pytest.mark.parametrize("controller", ["afsmc", "smc"])
+def test_a_run_does_not_depend_on_how_many_run_beside_it(controller):
+    """The step loops run over a block's lanes in use rounded up to whole vectors (8 to 32):
+    every individual's metrics are the same bits in a batch of 1, 9, 17 or 25 as in a full
+    block, on the torque-limited, clamped, disturbed and regularised path."""
+    n = 500
+    d = sinusoid(n, 1e-3, (30.0, 10.0), 2.0)
+    sat = RobotParams(saturation=True, tau_max=20.45, m=130.0, d=0.05)
+    scen = [Scenario("eight", (1.0, 2.0, math.pi / 2), T=0.5, plant=sat, disturbance=d)]
+    opts = ControllerOptions(anti_windup="clamp", den_eps=0.3)
+    g0 = np.asarray(DEFAULT_GAINS[controller], float)
+    gains = np.abs(g0 * (1 + 0.2 * np.random.default_rng(4).standard_normal((32, g0.size))))
+    full = evaluate_batch(controller, gains, scen, options=opts, kernel="fast")
+    assert (full[:, 0, IDX["saturated_samples"]] > 0).sum() >= 8
+    for k in (1, 9, 17, 25):
+        part = evaluate_batch(controller, gains[:k], scen, options=opts, kernel="fast")
+        assert np.array_equal(part.view(np.uint64), full[:k].view(np.uint64)), k
+
+
 def test_custom_membership_table():
     mf = TABLE_4_1.copy()
     mf[0, 1:6] *= 1.7  # wider interior triangles for sigma*_1

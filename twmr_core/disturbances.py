@@ -49,18 +49,12 @@ def band_limited(n: int, dt: float, rng: np.random.Generator, std=(0.0, 0.0),
     w = rng.standard_normal((2 * n + 1, 2))
     drive = np.sqrt(1.0 - a * a) * w             # scale x w[j], as one array operation
     drive[0] = w[0]
-    out = np.empty_like(w)
-    for c in range(2):
-        # The recursion y_j = a y_(j-1) + drive_j on Python floats: the same IEEE double
-        # operations as on array rows, without an array operation per sample (a real-robot
-        # tune draws hundreds of these per run, and a row-wise loop held the GIL for most of it).
-        col = drive[:, c].tolist()
-        y = col[0]
-        for j in range(1, len(col)):
-            y = a * y + col[j]
-            col[j] = y
-        out[:, c] = col
-    return out * std[None, :]
+    # the recursion y_j = a y_(j-1) + drive_j, compiled (a real-robot tune draws hundreds of
+    # these per run); imported here, so that importing this module does not import Numba
+    from .kernels.filters import ar1_inplace
+
+    ar1_inplace(drive, a)
+    return drive * std[None, :]
 
 
 def measurement_noise(n: int, rng: np.random.Generator, std=(0.0,) * 5) -> np.ndarray:
