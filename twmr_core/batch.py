@@ -219,7 +219,7 @@ def run_fast(code: int, gains: np.ndarray, copt: np.ndarray, membership: np.ndar
     redo = np.zeros((gains.shape[0], packed.n_scenarios), dtype=np.bool_)
     args = (code, gains, copt, membership, nom, packed.plants, packed.q0s, packed.dts, packed.ns,
             packed.refs, packed.dists, out, redo)
-    n_items = fast.n_work_items(gains.shape[0], packed.n_scenarios)
+    n_items = blocks.n_work_items(gains.shape[0], packed.n_scenarios)
     n_redo = sum(int(r) for r in split_over_threads(
         lambda lo, hi: blocks._fast_batch(*args, lo, hi), n_items, n_threads, executor))
     if n_redo:

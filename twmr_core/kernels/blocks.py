@@ -391,3 +391,8 @@ def _fast_batch(ctrl, gains, copt, mf, nom, plants, q0s, dts, ns, refs, dists, o
                 for m in range(N_METRICS):
                     out[lo + i, s, m] = res[i, m]
     return n_redo
+
+
+def n_work_items(n_ind: int, n_scen: int) -> int:
+    """Number of (scenario, block) work items of a batch: the unit that threads split."""
+    return n_scen * ((n_ind + BLOCK - 1) // BLOCK)

@@ -9,11 +9,9 @@ definition; this one must agree with it to rounding.
 How it is fast
 --------------
 - Structure of arrays in fixed blocks of ``BLOCK`` individuals: every per-individual quantity is
-  one row of a flat work buffer at a compile-time offset, and each loop runs over the block's
-  lanes in use rounded up to whole vectors (``cp[CP_NL]``, a multiple of ``VW``), so that LLVM
-  emits SIMD code across individuals and a block of a few individuals (a final pick's
-  candidates, one reference gain set) does not pay for 32. The reference samples (``refs``,
-  with cos/sin of theta_r) are shared by the population.
+  one row of a flat work buffer at a compile-time offset; each loop runs over the lanes in use
+  in whole vectors (``cp[CP_NL]``), so that LLVM emits SIMD code across individuals and a few
+  individuals do not pay for 32. The reference samples are shared by the population.
 - Short loops. The step is latency-bound (exponentials, sine and cosine, divisions in one
   chain), so it is split into loops passing values through scratch rows, which the CPU overlaps
   across lanes; where no value an FMA contraction reaches crosses, a split keeps the operations
@@ -130,9 +128,7 @@ CP_BETA0 = 30  # 14 slots: beta-hat(0) of sigma*_1 rules 1..7, then of sigma*_2
 # command limits |v_c|, |omega_c| and their steps per dt (inf: off), the adaptation's freeze
 # flag and box (see kernels.limits)
 CP_VMAX, CP_WMAX, CP_DVMAX, CP_DWMAX, CP_FREEZE, CP_BMIN, CP_BMAX = range(44, 51)
-# the lanes the loops run over: the block's lanes in use, rounded up to a multiple of VW
-CP_NL = 51
-N_CP = 52
+CP_NL, N_CP = 51, 52  # the lanes the loops run over: those in use, in whole vectors of VW
 VW = 8  # the doubles of an AVX-512 vector (two AVX2 ones)
 # Membership table, per (output, rule): a, c, 1/(b - a), 1/(c - b) (see ``_membership``).
 NFZ = 4
@@ -600,7 +596,3 @@ def supports(plants: np.ndarray, noises: np.ndarray, membership: np.ndarray) -> 
     a, b, c = membership[..., 0], membership[..., 1], membership[..., 2]
     return bool(np.all((a < b) & (b < c)))
 
-
-def n_work_items(n_ind: int, n_scen: int) -> int:
-    """Number of (scenario, block) work items of a batch: the unit that threads split."""
-    return n_scen * ((n_ind + BLOCK - 1) // BLOCK)
