@@ -18,7 +18,8 @@ robust      one GA run with a robust fitness over K = 8 perturbed plants against
 scaling     population 30, 300, 3000 and T = 5, 10, 20 s (ns per individual-step stays flat if
             the cost is linear)
 compile     the first calls of both kernels (afsmc and smc) in a fresh process: cold (empty
-            NUMBA_CACHE_DIR) and cached, wall and CPU time
+            NUMBA_CACHE_DIR, the reference kernel compiled ahead in a child) and cached, wall
+            and CPU time; and cold with nothing compiled ahead
 memory      peak RSS of a process that evaluates 30 or 3000 individuals
 limits      the command limits and the adaptation freeze against them off (pipeline.bench_limits)
 batch       the whole `make tune` batch (2 controllers x 5 seeds) on 2 workers against 1, and

@@ -90,24 +90,39 @@ print(json.dumps({{"before_kb": before, "after_kb": after, "reset": reset,
 
 def compile_section(tab):
     """What a user pays on a fresh clone (no `make install` warm-up, empty cache) against
-    every later process: two fresh processes, the second loading what the first compiled."""
+    every later process: two fresh processes, the second loading what the first compiled. The
+    first compiles the reference kernel ahead, in a child, while it compiles the fast one
+    (:mod:`twmr_core.compile_ahead`); a third process, on another empty cache with that
+    switched off, shows what the child saves."""
     with tempfile.TemporaryDirectory() as cache:
         env = {"NUMBA_CACHE_DIR": cache}
         cold, wall_cold, cpu_cold = in_fresh_process(_COMPILE, env)
         warm, wall_warm, cpu_warm = in_fresh_process(_COMPILE, env)
+    with tempfile.TemporaryDirectory() as cache:
+        serial, wall_serial, cpu_serial = in_fresh_process(
+            _COMPILE, {"NUMBA_CACHE_DIR": cache, "TWMR_COMPILE_AHEAD": "0"})
+    notes = {"fast": "first calls in a process with an empty NUMBA_CACHE_DIR",
+             "plain": "first calls after the fast kernel's, which compiled this one ahead in "
+                      "a child process"}
     for kernel in ("fast", "plain"):
         tab.add("compile", f"{kernel} kernel (afsmc + smc), cold cache", cold[kernel], "s",
-                note="first calls in a process with an empty NUMBA_CACHE_DIR")
+                note=notes[kernel])
         tab.add("compile", f"{kernel} kernel (afsmc + smc), cached", warm[kernel], "s",
                 baseline=cold[kernel], ratio=cold[kernel] / warm[kernel],
                 note="second process, same cache; ratio: cold / cached")
+        tab.add("compile", f"{kernel} kernel (afsmc + smc), cold, nothing compiled ahead",
+                serial[kernel], "s", note="TWMR_COMPILE_AHEAD=0, another empty cache")
     ratio = wall_cold / wall_warm
     tab.add("compile", "whole process, cold / cached", wall_cold, "s", baseline=wall_warm,
             ratio=ratio, target=TARGET_COLD_RATIO, met=ratio <= TARGET_COLD_RATIO,
             note=f"wall; cached process: {wall_warm:.2f} s (import {warm['import']:.2f} s)")
     tab.add("compile", "whole process, cold / cached, CPU time", cpu_cold, "s",
             baseline=cpu_warm, ratio=cpu_cold / cpu_warm,
-            note="user + system CPU of each process (the machine's load moves it less)")
+            note="user + system CPU of the process and its compile-ahead child")
+    tab.add("compile", "whole process, cold, nothing compiled ahead / cached", wall_serial, "s",
+            baseline=wall_warm, ratio=wall_serial / wall_warm,
+            note=f"wall, TWMR_COMPILE_AHEAD=0 (CPU {cpu_serial:.2f} s): both kernels compiled "
+                 "in turn in one process")
 
 
 def memory_section(tab, quick):

@@ -40,7 +40,8 @@ def _copy_package(tmp_path: Path) -> Path:
 def _fresh(root: Path, cache: Path, code: str) -> str:
     """Run ``code`` in a fresh interpreter that imports twmr_core from ``root``, with its
     Numba cache in ``cache``; return its stdout's last line."""
-    env = dict(os.environ, PYTHONPATH=str(root), NUMBA_CACHE_DIR=str(cache))
+    env = dict(os.environ, PYTHONPATH=str(root), NUMBA_CACHE_DIR=str(cache),
+               TWMR_COMPILE_AHEAD="0")
     env.pop("NUMBA_DISABLE_JIT", None)
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           env=env, cwd=root, timeout=600)

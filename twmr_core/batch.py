@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import compile_ahead
 from .kernels import blocks, fast
 from .kernels.reference import _batch, _run
 from .metrics import METRIC_NAMES, N_METRICS
@@ -63,6 +64,7 @@ def simulate(controller: str = "afsmc", gains=None, scenario: Scenario | None = 
     n = scenario.n
     log = np.zeros((n + 1, N_LOG))
     met = np.zeros(N_METRICS)
+    compile_ahead.before_reference()
     n_done = _run(code, g, options.to_array(), options.membership, nominal.to_array(),
                   plant.to_array(), np.array(scenario.q0), float(scenario.dt), n,
                   scenario.reference(), _dist(scenario), _noise(scenario), log,
@@ -193,6 +195,7 @@ def evaluate_batch(controller: str, gains, scenarios: Sequence[Scenario] | Packe
                              "noise or a degenerate membership triangle; use 'auto' or 'plain'")
     args = (options.to_array(), options.membership, nominal.to_array(), packed.plants,
             packed.q0s, packed.dts, packed.ns, packed.refs, packed.dists, packed.noises)
+    compile_ahead.before_reference()
     split_over_threads(lambda a, b: _batch(code, g[a:b], *args, out[a:b]), g.shape[0],
                        n_threads, executor)
     return out
@@ -220,6 +223,7 @@ def run_fast(code: int, gains: np.ndarray, copt: np.ndarray, membership: np.ndar
     args = (code, gains, copt, membership, nom, packed.plants, packed.q0s, packed.dts, packed.ns,
             packed.refs, packed.dists, out, redo)
     n_items = fast.n_work_items(gains.shape[0], packed.n_scenarios)
+    compile_ahead.before_fast()
     n_redo = sum(int(r) for r in split_over_threads(
         lambda lo, hi: blocks._fast_batch(*args, lo, hi), n_items, n_threads, executor))
     if n_redo:
@@ -231,6 +235,7 @@ def _redo_with_reference(code, gains, copt, membership, nom, packed, out, redo):
     """Make the runs flagged in ``redo`` (n_ind, n_scen) with the reference batch kernel, one
     call per scenario, with the argument types of every other ``_batch`` call (C-contiguous
     slices), so that no second specialisation of it is compiled."""
+    compile_ahead.before_reference()
     for s in range(packed.n_scenarios):
         idx = np.flatnonzero(redo[:, s])
         if idx.size == 0:

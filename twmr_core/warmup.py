@@ -28,6 +28,8 @@ import time
 
 from numba.core import event
 
+from . import compile_ahead
+
 # The steps each child process compiles when there are two: the fast kernel alone, and the
 # reference kernel with the logged run (which share `_run`), so that the two children take
 # comparable times (`python -m twmr_core.warmup` prints each step's).
@@ -73,7 +75,7 @@ class _Dots(event.Listener):
 def _run_steps(numbers, dots):
     """Run the steps ``numbers`` (1-based) here; yield (number, label, seconds, compiled)."""
     steps = _steps()
-    with event.install_listener("numba:compile", dots):
+    with compile_ahead.disabled(), event.install_listener("numba:compile", dots):
         for n in numbers:
             label, fn = steps[n - 1]
             t0, n0 = time.perf_counter(), dots.n
