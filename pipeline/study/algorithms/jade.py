@@ -51,6 +51,7 @@ from __future__ import annotations
 import numpy as np
 
 from ...errors import UserError
+from . import local
 from .driver import SettingsAlgorithm, ask_tell_runner, core_generator
 from .settings import JADESettings
 from .surrogate import fit_log_quadratic, predict
@@ -129,8 +130,16 @@ class JADE:
         """At most ``k`` new points, shape (m, n) in [0, 1]: the initial population (or, after a
         restart, all but the best again), else one trial per individual."""
         st, s, rng = self.state, self.settings, self._rng
-        if st["x"] is None or st["refill"]:
-            want = s.popsize if st["x"] is None else s.popsize - 1
+        if st["x"] is None and (s.popsize_end or s.local_evals):
+            st["budget"] = int(k)  # the first ask is given the whole budget
+        if st["x"] is not None and self._local_due():
+            if "local" not in st:
+                best = self._best()
+                st["local"] = local.start(st["x"], best, st["f"], st.get("v"), s.local_step)
+                st["refill"] = False
+            u = self._local_trials(min(int(k), s.popsize))
+        elif st["x"] is None or st["refill"]:
+            want = s.popsize if st["x"] is None else len(st["x"]) - 1
             u = rng.uniform(0.0, 1.0, (min(int(k), want), st["n"]))
         else:
             u = self._trials(min(int(k), len(st["x"])))
@@ -169,15 +178,46 @@ class JADE:
         cross[np.arange(size), rng.integers(n, size=size)] = True
         trials = np.where(cross, v, xp)
         if k > 1:
-            all_f, all_v = st["all_f"], st.get("all_v", np.zeros(0))
-            all_v = self._level(all_v)
-            if all_v.any():  # some point infeasible: the model of Deb's order
-                all_f = deb_merit(all_f, all_v)
-            coef = fit_log_quadratic(st["all_x"], all_f, s.fit_points)
-            pick = np.argmin(predict(coef, trials).reshape(k, m), axis=0) * m + np.arange(m)
+            pick = self._screened(trials, k, m)
             trials, fw, cr = trials[pick], fw[pick], cr[pick]
         st["pending_fcr"] = (fw, cr)
         return trials
+
+    def _screened(self, trials: np.ndarray, k: int, m: int) -> np.ndarray:
+        """Indices of the ``m`` trials the surrogate predicts best, one of the ``k``
+        candidates ``j, j + m, ..., j + (k - 1) m`` each."""
+        st, s = self.state, self.settings
+        all_f, all_v = st["all_f"], st.get("all_v", np.zeros(0))
+        all_v = self._level(all_v)
+        if all_v.any():  # some point infeasible: the model of Deb's order
+            all_f = deb_merit(all_f, all_v)
+        coef = fit_log_quadratic(st["all_x"], all_f, s.fit_points)
+        return np.argmin(predict(coef, trials).reshape(k, m), axis=0) * m + np.arange(m)
+
+    def _local_due(self) -> bool:
+        """Whether the budget left is the local phase's (``local_evals``)."""
+        s, st = self.settings, self.state
+        return bool(s.local_evals) and st["budget"] - len(st["all_f"]) <= s.local_evals
+
+    def _local_trials(self, m: int) -> np.ndarray:
+        """``m`` samples of the local phase (:mod:`pipeline.study.algorithms.local`), screened
+        by the surrogate like the JADE trials."""
+        st, s = self.state, self.settings
+        k = s.screen if len(st["all_f"]) >= s.screen_start else 1
+        u = local.sample(st["local"], self._rng, k * m)
+        st["pending_fcr"] = None
+        return u[self._screened(u, k, m)] if k > 1 else u
+
+    def _tell_local(self, u: np.ndarray, fit: np.ndarray, viol: np.ndarray | None):
+        loc = self.state["local"]
+        if viol is None:
+            better, b = fit < loc["f"], int(np.argmin(fit))
+        else:
+            lv = self._level(viol)
+            better = no_worse(fit, lv, loc["f"], self._level(np.array([loc["v"]])),
+                              strict=True)
+            b = int(deb_order(fit, lv)[0])
+        local.update(loc, u, better, b if better[b] else None, fit, viol)
 
     @staticmethod
     def _order(f: np.ndarray, v: np.ndarray | None) -> np.ndarray:
@@ -221,6 +261,8 @@ class JADE:
                 st["eps0"] = float(np.sort(viol)[rank])
                 st["gen"] = 0
                 st["eps"] = self._schedule(0)
+        elif "local" in st:
+            self._tell_local(u, fit, viol if constrained else None)
         elif st["refill"]:
             best = self._best()
             st["x"] = np.concatenate([st["x"][best:best + 1], u])
@@ -264,6 +306,9 @@ class JADE:
             b = self._best()
             improved = bool(no_worse(f[b], self._level(v)[b], *best_before, strict=True))
         st["stall"] = 0 if improved else st["stall"] + 1
+        if s.popsize_end:
+            self._reduce()
+            x = st["x"]
         if st["stall"] >= s.stall or x.std(axis=0).max() < s.restart_spread:
             st["restarts"] += 1
             st["refill"] = True
@@ -272,6 +317,22 @@ class JADE:
         if "eps" in st:  # the level the next generation's comparisons use
             st["gen"] += 1
             st["eps"] = self._schedule(st["gen"])
+
+    def _reduce(self):
+        """L-SHADE's linear population reduction: keep the best ``popsize + (popsize_end -
+        popsize) * spent / budget`` members (the run's rules), the archive no larger."""
+        st, s = self.state, self.settings
+        spent = len(st["all_f"]) / st["budget"]
+        size = int(round(s.popsize + (s.popsize_end - s.popsize) * min(1.0, spent)))
+        if size >= len(st["x"]):
+            return
+        keep = np.sort(self._order(st["f"], self._level(st.get("v")))[:size])
+        st["x"], st["f"] = st["x"][keep], st["f"][keep]
+        if st.get("v") is not None:
+            st["v"] = st["v"][keep]
+        if len(st["archive"]) > size:
+            pick = self._rng.choice(len(st["archive"]), size, replace=False)
+            st["archive"] = st["archive"][np.sort(pick)]
 
 
 class JADEAlgorithm(SettingsAlgorithm):

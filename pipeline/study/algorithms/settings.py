@@ -82,6 +82,12 @@ class JADESettings:
     eps_generations : int — the control generation T_c: eps(t) = eps(0) (1 - t / T_c) ^ cp
         before it, 0 from it on [generations]
     eps_cp : float — the exponent cp of the schedule [-]
+    popsize_end : int — the population at the end of the budget: it shrinks linearly in the
+        evaluations spent from ``popsize`` to ``popsize_end``, the worst removed (L-SHADE's
+        reduction); 0 keeps ``popsize`` throughout
+    local_evals : int — the last ``local_evals`` evaluations of the budget are a local search
+        around the best point (:mod:`pipeline.study.algorithms.local`); 0: none [evaluations]
+    local_step : float — its first step, in units of the population's spread per gene [-]
 
     The defaults are the best of the variants measured on the thesis AFSMC fitness at 900
     evaluations; the genes of lower bound 0 are searched on a log-like scale of 1.5 decades,
@@ -106,16 +112,27 @@ class JADESettings:
     eps_theta: float = _at_least(0.0, 0.2, hi=1.0)
     eps_generations: int = _at_least(1, 15)
     eps_cp: float = _at_least(0.0, 5.0, lo_open=True)
+    popsize_end: int = _at_least(0, 0)
+    local_evals: int = _at_least(0, 0)
+    local_step: float = _at_least(0.0, 1.0, lo_open=True)
+
+    def check(self) -> str | None:
+        if self.popsize_end and not 4 <= self.popsize_end <= self.popsize:
+            return (f"popsize_end must be 0 (off) or in [4, popsize = {self.popsize}], got "
+                    f"{self.popsize_end}")
+        return None
 
     def as_dict(self) -> dict:
-        """The fields; the constraint-handling ones only when they differ from their defaults,
-        so that a table that does not use them hashes as its search settings alone."""
+        """The fields; the constraint-handling and end-of-budget ones only when they differ
+        from their defaults, so that a table that does not use them hashes as its search
+        settings alone."""
         d = asdict(self)
-        for name in _CONSTRAINT_FIELDS:
+        for name in _OPTIONAL_FIELDS:
             if d[name] == _JADE_DEFAULTS[name]:
                 del d[name]
         return d
 
 
-_CONSTRAINT_FIELDS = ("constraint_rule", "eps_theta", "eps_generations", "eps_cp")
+_OPTIONAL_FIELDS = ("constraint_rule", "eps_theta", "eps_generations", "eps_cp", "popsize_end",
+                   "local_evals", "local_step")
 _JADE_DEFAULTS = {f.name: f.default for f in fields(JADESettings)}
