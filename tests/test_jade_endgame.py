@@ -1,6 +1,7 @@
-"""JADE's end-of-budget settings: the linear population reduction (``popsize_end``) and the local
-phase (``local_evals``, ``local_step``): what they do to the core, that their defaults leave a
-run and its config hash as they are, that they resume bit for bit, and their bad values."""
+"""JADE's settings for an expensive constrained budget: the linear population reduction
+(``popsize_end``), the local phase (``local_evals``, ``local_step``) and the surrogate of the
+feasible points (``feasible_fit``): what they do to the core, that their defaults leave a run and
+its config hash as they are, that they resume bit for bit, and their bad values."""
 
 from __future__ import annotations
 
@@ -110,6 +111,27 @@ def test_the_local_centre_moves_by_deb_rules():
     assert deb_order(np.array([0.5, 0.2]), np.array([0.0, 0.1])).tolist() == [0, 1]
 
 
+def test_feasible_fit_models_the_objective_of_the_feasible_points_once_there_are_enough():
+    # the objective falls towards u = 0, the constraint sum(u) >= 1.2 cuts it off: the merit
+    # of Deb's order and the feasible points' objective rank the candidates differently
+    s = dict(popsize=8, screen=6, screen_start=16, fit_points=16)
+    merit, split = JADE(3, 5, JADESettings(**s)), JADE(3, 5, JADESettings(**s, feasible_fit=6))
+    f = lambda u: (u ** 2).sum(axis=1) + 1e-3  # noqa: E731
+    v = lambda u: np.maximum(0.0, 1.2 - u.sum(axis=1)) * 100.0  # noqa: E731
+    differ = False
+    for _ in range(12):
+        ua, ub = merit.ask(8), split.ask(8)
+        n_feasible = int((merit.state["all_v"] <= 0).sum())
+        if n_feasible < 6 or len(merit.state["all_f"]) < 16:
+            np.testing.assert_array_equal(ua, ub)  # the merit's model until then
+        elif not np.array_equal(ua, ub):
+            differ = True
+            break
+        merit.tell(f(ua), v(ua))
+        split.tell(f(ub), v(ub))
+    assert differ
+
+
 # -- the run and the config ------------------------------------------------------------------
 
 
@@ -133,7 +155,8 @@ def _same(a, b):
 
 def test_reduction_and_local_phase_resume_bit_for_bit(small, tmp_path):
     exp, packed = small
-    end = exp.with_overrides(jade={**TINY["jade"], "popsize_end": 4, "local_evals": 8})
+    end = exp.with_overrides(jade={**TINY["jade"], "popsize_end": 4, "local_evals": 8,
+                                   "feasible_fit": 3})
     a = _run(end, packed)
     assert a.finished and a.n_evaluations == 36 and "local" in a.algo_state
     assert a.algo_state["budget"] == 36
@@ -142,7 +165,7 @@ def test_reduction_and_local_phase_resume_bit_for_bit(small, tmp_path):
     _same(_run(end, packed, checkpoint=ck, resume=True, n_jobs=2), a)
     # the defaults spelled out are the run without them, and hash the same
     plain = exp.with_overrides(jade={**TINY["jade"], "popsize_end": 0, "local_evals": 0,
-                                     "local_step": 1.0})
+                                     "local_step": 1.0, "feasible_fit": 0})
     assert plain.config_hash() == exp.config_hash()
     assert "popsize_end" not in plain.to_dict()["jade"]
     _same(_run(plain, packed), _run(exp, packed))
@@ -154,6 +177,7 @@ def test_reduction_and_local_phase_resume_bit_for_bit(small, tmp_path):
      "jade.popsize_end must be 0 (off) or in [4, popsize = 8], got 9"),
     ({"local_evals": -30}, "jade.local_evals must be an integer >= 0, got -30"),
     ({"local_step": 0}, "jade.local_step must be > 0, got 0"),
+    ({"feasible_fit": -1}, "jade.feasible_fit must be an integer >= 0, got -1"),
 ])
 def test_a_bad_end_of_budget_key_is_one_line_naming_it(table, words):
     with pytest.raises(UserError) as err:

@@ -42,6 +42,11 @@ Sanderson, "JADE: Adaptive Differential Evolution With Optional External Archive
   above the worst feasible one, log(1 + violation) of an infeasible one), so the screening
   prefers a candidate predicted feasible and good, or, before any feasible point, less
   violating. With every point feasible the merit is the log fitness, the unconstrained model.
+  With ``feasible_fit`` = k > 0, once k evaluated points are feasible the model is fitted on
+  the feasible points alone (their log fitness): the merit's fit is dominated by the far
+  larger violations of the infeasible points and ranks the feasible trials by their
+  objective barely better than chance, where this one ranks them; it does not model the
+  constraint, which Deb's rules in the selection still enforce.
 - The core is :class:`JADE` (``ask``/``tell``); its state is a dict of numpy arrays and Python
   numbers (the generator's state included).
 """
@@ -187,11 +192,14 @@ class JADE:
         """Indices of the ``m`` trials the surrogate predicts best, one of the ``k``
         candidates ``j, j + m, ..., j + (k - 1) m`` each."""
         st, s = self.state, self.settings
-        all_f, all_v = st["all_f"], st.get("all_v", np.zeros(0))
+        all_x, all_f, all_v = st["all_x"], st["all_f"], st.get("all_v", np.zeros(0))
         all_v = self._level(all_v)
-        if all_v.any():  # some point infeasible: the model of Deb's order
+        feasible = all_v <= 0
+        if s.feasible_fit and all_v.any() and feasible.sum() >= s.feasible_fit:
+            all_x, all_f = all_x[feasible], all_f[feasible]  # the objective's own model
+        elif all_v.any():  # some point infeasible: the model of Deb's order
             all_f = deb_merit(all_f, all_v)
-        coef = fit_log_quadratic(st["all_x"], all_f, s.fit_points)
+        coef = fit_log_quadratic(all_x, all_f, s.fit_points)
         return np.argmin(predict(coef, trials).reshape(k, m), axis=0) * m + np.arange(m)
 
     def _local_due(self) -> bool:

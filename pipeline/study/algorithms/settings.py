@@ -88,6 +88,8 @@ class JADESettings:
     local_evals : int — the last ``local_evals`` evaluations of the budget are a local search
         around the best point (:mod:`pipeline.study.algorithms.local`); 0: none [evaluations]
     local_step : float — its first step, in units of the population's spread per gene [-]
+    feasible_fit : int — under constraints, once this many evaluated points are feasible the
+        surrogate is fitted on the feasible points alone; 0: always on Deb's merit of all [-]
 
     The defaults are the best of the variants measured on the thesis AFSMC fitness at 900
     evaluations; the genes of lower bound 0 are searched on a log-like scale of 1.5 decades,
@@ -115,6 +117,7 @@ class JADESettings:
     popsize_end: int = _at_least(0, 0)
     local_evals: int = _at_least(0, 0)
     local_step: float = _at_least(0.0, 1.0, lo_open=True)
+    feasible_fit: int = _at_least(0, 0)
 
     def check(self) -> str | None:
         if self.popsize_end and not 4 <= self.popsize_end <= self.popsize:
@@ -134,5 +137,5 @@ class JADESettings:
 
 
 _OPTIONAL_FIELDS = ("constraint_rule", "eps_theta", "eps_generations", "eps_cp", "popsize_end",
-                   "local_evals", "local_step")
+                   "local_evals", "local_step", "feasible_fit")
 _JADE_DEFAULTS = {f.name: f.default for f in fields(JADESettings)}
