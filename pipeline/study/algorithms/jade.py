@@ -45,8 +45,13 @@ Sanderson, "JADE: Adaptive Differential Evolution With Optional External Archive
   With ``feasible_fit`` = k > 0, once k evaluated points are feasible the model is fitted on
   the feasible points alone (their log fitness): the merit's fit is dominated by the far
   larger violations of the infeasible points and ranks the feasible trials by their
-  objective barely better than chance, where this one ranks them; it does not model the
+  objective no better than chance, where this one ranks them; it does not model the
   constraint, which Deb's rules in the selection still enforce.
+- End of the budget (both off by default): ``popsize_end`` shrinks the population linearly in
+  the evaluations spent, from ``popsize`` to ``popsize_end``, removing the worst (L-SHADE:
+  Tanabe and Fukunaga, CEC 2014); ``local_evals`` spends the last evaluations on a local
+  search around the best point (:mod:`pipeline.study.algorithms.local`). Either makes the core
+  record its budget, which the first ``ask`` is given whole.
 - The core is :class:`JADE` (``ask``/``tell``); its state is a dict of numpy arrays and Python
   numbers (the generator's state included).
 """

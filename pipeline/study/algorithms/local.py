@@ -2,12 +2,11 @@
 point, in the normalised gene space, with the comparisons of the run (Deb's rules, or the
 epsilon level, under constraints).
 
-Why: on a constrained problem whose optimum lies on the constraint's edge (the real robot's
-final e_pos <= 0.05 m), differential evolution's steps are differences of population members;
-late in a run they are as large as the population's spread, and most of them land on the
-infeasible side, so the best point moves little in the last generations. A local search that
-starts at the spread per gene and shrinks its step when nothing improves spends those
-evaluations next to the best point instead.
+Why: differential evolution's steps are differences of population members, as large as the
+population's spread, also when the run is refining one point; a local search that starts at the
+spread per gene and shrinks its step when nothing improves spends the last evaluations next to
+the best point instead. It is a setting, off by default: on the real-robot problem it did not
+beat JADE's own last generations (docs/research/tuner-comparison.md).
 
 - Centre: the best point of the JADE population when the phase starts; it moves to the best
   point of a batch when that one is better by the run's rules (an elitist (1 + lambda)).

@@ -96,7 +96,10 @@ class JADESettings:
     the one change that beat the seed-to-seed noise. The measurements, and the variants that
     were not kept, are in docs/research/tuners.md. Deb's rules stay the default under
     constraints: on the real-robot AFSMC problem the epsilon schedule's gain was inside the
-    seed-to-seed noise (docs/research/tuner-comparison.md, "Deb or ε").
+    seed-to-seed noise (docs/research/tuner-comparison.md, "Deb or ε"). ``popsize_end``,
+    ``local_evals`` and ``feasible_fit`` are off by default; on that problem
+    ``feasible_fit = 20`` with ``zero_decades = 0`` was the variant kept (same page, "Why JADE's
+    real-robot runs end at about 3.39").
     """
 
     popsize: int = _at_least(4, 30)
