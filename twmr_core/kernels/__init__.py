@@ -4,6 +4,8 @@
 - :mod:`.fast`: the SIMD step loops over blocks of individuals, agreeing with it to rounding;
   :mod:`.blocks` drives them over a block, a scenario and a batch.
 - :mod:`.libm`: the branch-free sine, cosine and exponential of the fast kernel.
+- :mod:`.filters`: the compiled recursion of the band-limited disturbance
+  (:func:`twmr_core.disturbances.band_limited`).
 - :mod:`.jitcache`: the ``njit`` of every twmr_core kernel, whose on-disk cache entries are
   keyed by all the sources the jitted code depends on.
 
