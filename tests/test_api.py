@@ -14,6 +14,7 @@ from pipeline import api
 from pipeline.config import ConfigError, experiment_from_dict
 from pipeline.errors import UserError
 from pipeline.study.algorithms import ALGORITHMS
+from pipeline.study.state import load_checkpoint
 from pipeline.tune import tune_experiment
 from twmr_core.params import DEFAULT_GAINS, GENE_NAMES
 
@@ -83,6 +84,32 @@ def test_checkpoint_callback_resumes_bit_for_bit(tmp_path, algorithm, constraint
     assert list(full.state.logbook) == list(resumed.state.logbook)
     assert full.x.tolist() == resumed.x.tolist() and full.f == resumed.f
     assert [r["gen"] for r in history.records] == list(range(1, resumed.state.gen + 1))
+
+
+def test_a_run_left_by_an_exception_has_its_last_generation_checkpointed(tmp_path,
+                                                                        monkeypatch):
+    import time
+
+    import pipeline.study.state as state_mod
+
+    write = state_mod._write_bytes
+    monkeypatch.setattr(state_mod, "_write_bytes",  # a slow disk: the write is still under way
+                        lambda data, path: (time.sleep(0.05), write(data, path)))
+
+    class Stop(api.Callback):  # a batch cancelled after generation 1, say
+        def on_generation(self, runner, state):
+            if state.gen == 1:
+                raise KeyboardInterrupt
+
+    ck = tmp_path / "run.pkl"
+    with api.Problem.from_experiment(_cfg(), "afsmc") as problem:
+        with pytest.raises(KeyboardInterrupt):
+            api.minimize(problem, seed=5, callbacks=[api.Checkpoint(ck), Stop()])
+        assert load_checkpoint(ck).gen == 1
+        assert [p.name for p in tmp_path.iterdir()] == ["run.pkl"]  # no temporary left
+        full = api.minimize(problem, seed=5)
+        resumed = api.minimize(problem, seed=5, callbacks=[api.Checkpoint(ck, resume=True)])
+    assert full.x.tolist() == resumed.x.tolist() and full.f == resumed.f
 
 
 def test_a_checkpoint_of_another_run_is_refused(tmp_path):

@@ -3,6 +3,7 @@ checkpoint/resume bit for bit, and pickling."""
 
 from __future__ import annotations
 
+import copy
 import multiprocessing
 import random
 import subprocess
@@ -27,7 +28,13 @@ from pipeline.study.algorithms.operators import (
     sel_tournament,
 )
 from pipeline.study.objective import ExperimentFitness, aggregate, fitness_scenarios
-from pipeline.study.state import load_checkpoint, save_checkpoint
+from pipeline.study.state import (
+    CheckpointWriter,
+    clone_individual,
+    constrained_individual,
+    load_checkpoint,
+    save_checkpoint,
+)
 from twmr_core import evaluate_batch, pack_scenarios
 from twmr_core.metrics import METRIC_NAMES
 
@@ -134,6 +141,57 @@ def test_tournament_picks_the_fittest_of_each_draw():
     sel = sel_tournament(pop, 200, tournsize=2, rng=rng)
     mean_rank = np.mean([ind[0] for ind in sel])
     assert mean_rank < 4.5  # selection pressure: better than uniform (4.5)
+
+
+def _deep_state(ind):
+    return (type(ind), list(ind), type(ind.fitness), dict(ind.fitness.__dict__),
+            {k: v for k, v in ind.__dict__.items() if k != "fitness"})
+
+
+@pytest.mark.parametrize("cls", [creator.TwmrIndividual, constrained_individual(2)])
+def test_clone_is_the_deepcopy_and_shares_nothing_that_changes(cls):
+    ind = cls([0.5, 2.0, np.float64(3.25)])
+    ind.fitness.values = (1.5,) * len(cls().fitness.weights)
+    ind.diverged = True
+    if hasattr(ind.fitness, "violation"):
+        ind.fitness.violation, ind.fitness.crowding_dist = 0.25, 7.0  # as selNSGA2 leaves it
+    clone = clone_individual(ind)
+    assert _deep_state(clone) == _deep_state(copy.deepcopy(ind)) != _deep_state(cls([0.5]))
+    clone[0] = 9.0
+    del clone.fitness.values
+    clone.diverged = False
+    assert list(ind) == [0.5, 2.0, 3.25] and ind.fitness.valid and ind.diverged
+
+
+def test_the_checkpoint_writer_ends_with_the_newest_state_and_raises_a_write_error(
+        tmp_path, monkeypatch):
+    import pipeline.study.state as state_mod
+
+    written, write = [], state_mod._write_bytes
+
+    def slow_write(data, path):  # a slow disk: puts pile up while one is being written
+        import pickle
+        import time
+
+        time.sleep(0.02)
+        written.append(pickle.loads(data)["gen"])
+        write(data, path)
+
+    monkeypatch.setattr(state_mod, "_write_bytes", slow_write)
+    writer = CheckpointWriter(tmp_path / "c.pkl")
+    for gen in range(6):
+        writer.put({"gen": gen})
+    writer.flush()
+    assert written[-1] == 5 and written == sorted(set(written))  # in order, the newest last
+    import pickle
+
+    assert pickle.loads((tmp_path / "c.pkl").read_bytes()) == {"gen": 5}
+    (tmp_path / "file").write_text("")
+    bad = CheckpointWriter(tmp_path / "file" / "c.pkl")  # its folder is a file
+    bad.put({"gen": 0})
+    with pytest.raises(OSError):
+        bad.flush()
+    bad.flush()  # raised once
 
 
 @pytest.mark.parametrize("backend", ["loky", "threading"])

@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 
 from ..errors import UserError
-from .state import RunState, load_checkpoint, save_checkpoint
+from .state import CheckpointWriter, RunState, load_checkpoint
 
 
 def identity(state: RunState) -> tuple:
@@ -39,7 +39,9 @@ class Callback:
     - ``restore(identity) -> RunState | None``: a state to continue from;
     - ``on_start(runner, state, resumed)``: after the first generation, or after resuming;
     - ``on_generation(runner, state)``: after every generation (generation 0 included);
-    - ``on_end(runner, state)``: when the loop returns (finished or stopped).
+    - ``on_end(runner, state)``: when the loop returns (finished or stopped);
+    - ``on_exit()``: last, whenever the loop is left, by a return or by an exception (a
+      cancelled batch, Ctrl-C): finish what the callback left under way.
     """
 
     def restore(self, identity: tuple) -> RunState | None:
@@ -52,6 +54,9 @@ class Callback:
         pass
 
     def on_end(self, runner, state: RunState) -> None:
+        pass
+
+    def on_exit(self) -> None:
         pass
 
 
@@ -75,13 +80,19 @@ class Checkpoint(Callback):
     """Write the run's state to ``path`` after every generation (atomically), and, with
     ``resume``, continue from it when it exists.
 
+    The file is written in a thread of its own (:class:`pipeline.study.state.CheckpointWriter`)
+    while the run goes on; when the loop is left, by a return or an exception, the last
+    generation's checkpoint is on disk.
+
     Raises (from the run)
     ---------------------
     UserError — the checkpoint at ``path`` belongs to another run or config
+    OSError — writing it failed (at the generation after, or at the end)
     """
 
     def __init__(self, path: str | Path, resume: bool = False):
         self.path, self.resume = Path(path), resume
+        self._writer = CheckpointWriter(self.path)
 
     def restore(self, identity_: tuple) -> RunState | None:
         if not (self.resume and self.path.exists()):
@@ -89,7 +100,13 @@ class Checkpoint(Callback):
         return check_identity(load_checkpoint(self.path), identity_, self.path)
 
     def on_generation(self, runner, state: RunState) -> None:
-        save_checkpoint(state, self.path)
+        self._writer.put(state.to_state())
+
+    def on_end(self, runner, state: RunState) -> None:
+        self._writer.flush()
+
+    def on_exit(self) -> None:
+        self._writer.flush()
 
 
 class Progress(Callback):
@@ -137,6 +154,24 @@ def run_algorithm(algorithm, problem, seed: int, *, callbacks=(),
     -------
     RunState — ``finished`` is False only when ``stop_after`` stopped it early
     """
+    try:
+        return _loop(algorithm, problem, seed, callbacks, stop_after)
+    finally:  # every callback's on_exit, even when one of them raises
+        errors = []
+        for cb in callbacks:
+            try:
+                getattr(cb, "on_exit", _nothing)()
+            except Exception as exc:
+                errors.append(exc)
+        if errors:
+            raise errors[0]
+
+
+def _nothing() -> None:
+    pass
+
+
+def _loop(algorithm, problem, seed: int, callbacks, stop_after: int | None) -> RunState:
     t_start = time.perf_counter()
     want = (algorithm.name, problem.controller, seed, problem.run_key)
     state = None

@@ -12,7 +12,9 @@ needs nothing there.
 
 from __future__ import annotations
 
+import copy
 import pickle
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -50,6 +52,21 @@ for _n in range(1, MAX_OBJECTIVES + 1):  # at import, for unpickling in any proc
     constrained_individual(_n)
 
 
+def clone_individual(ind):
+    """A copy of the individual ``ind`` equal to ``copy.deepcopy(ind)``: the same class (made
+    without ``__init__``, as deepcopy makes it), the same genes, and each attribute deep-copied
+    (the fitness by its own ``__deepcopy__``).
+
+    The genes are numbers (immutable), so the new list holds the same objects; deepcopy would
+    spend most of a GA generation's own Python time reconstructing the list gene by gene.
+    """
+    cls = type(ind)
+    new = cls.__new__(cls)
+    new.extend(ind)
+    new.__dict__.update({k: copy.deepcopy(v) for k, v in ind.__dict__.items()})
+    return new
+
+
 def individual_class(n_obj: int, constrained: bool):
     """:data:`Individual` for the thesis's one unconstrained objective (its checkpoints and
     bits stay), else :func:`constrained_individual`."""
@@ -57,9 +74,10 @@ def individual_class(n_obj: int, constrained: bool):
 
 CHECKPOINT_VERSION = 1
 
-__all__ = ["CHECKPOINT_VERSION", "LOG_FIELDS", "Individual", "RunState", "constrained_individual",
-           "evaluate_individuals", "individual_class", "load_checkpoint", "new_logbook",
-           "record_generation", "save_checkpoint"]
+__all__ = ["CHECKPOINT_VERSION", "LOG_FIELDS", "CheckpointWriter", "Individual", "RunState",
+           "clone_individual", "constrained_individual", "evaluate_individuals",
+           "individual_class", "load_checkpoint", "new_logbook", "record_generation",
+           "save_checkpoint"]
 
 
 def new_logbook() -> tools.Logbook:
@@ -233,9 +251,71 @@ def save_checkpoint(state: RunState, path: str | Path) -> None:
 def write_checkpoint(saved: dict, path: str | Path) -> None:
     """Write ``saved`` (a :meth:`RunState.to_state`, perhaps made in another process) as the
     checkpoint ``path``, atomically."""
-    data = pickle.dumps(saved, protocol=pickle.HIGHEST_PROTOCOL)
+    _write_bytes(pickle.dumps(saved, protocol=pickle.HIGHEST_PROTOCOL), path)
+
+
+def _write_bytes(data: bytes, path: str | Path) -> None:
     with atomic_path(path) as tmp:
         Path(tmp).write_bytes(data)
+
+
+class CheckpointWriter:
+    """Writes the newest checkpoint handed to it to ``path`` (atomically, as
+    :func:`write_checkpoint`) in a thread of its own, so that the run goes on while the file is
+    written, fsynced and renamed (several milliseconds a generation on a VM's disk, more when
+    the runs side by side write at once).
+
+    :meth:`put` pickles a generation's state at once (the run changes it next) and hands the
+    bytes to the thread; a checkpoint still waiting when a newer one comes is dropped. The file
+    is always one whole checkpoint of some generation, and a run resumed from any of them
+    continues bit for bit. :meth:`flush` waits until the newest one is on disk and raises the
+    error a write met, if any (also at the next :meth:`put`). The thread lives only while there
+    is something to write.
+    """
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self._cond = threading.Condition()
+        self._pending: bytes | None = None
+        self._running = False
+        self._error: BaseException | None = None
+
+    def put(self, saved: dict) -> None:
+        """Write ``saved`` (a :meth:`RunState.to_state`) soon, unless a newer one comes first."""
+        data = pickle.dumps(saved, protocol=pickle.HIGHEST_PROTOCOL)
+        with self._cond:
+            self._raise()
+            self._pending = data
+            if not self._running:
+                self._running = True
+                threading.Thread(target=self._drain, name=f"twmr checkpoint {self.path.name}"
+                                 ).start()
+
+    def flush(self) -> None:
+        """Wait until the last checkpoint put is written; raise a write's error."""
+        with self._cond:
+            while self._running:
+                self._cond.wait()
+            self._raise()
+
+    def _raise(self) -> None:
+        if self._error is not None:
+            exc, self._error = self._error, None
+            raise exc
+
+    def _drain(self) -> None:
+        while True:
+            with self._cond:
+                data, self._pending = self._pending, None
+                if data is None:
+                    self._running = False
+                    self._cond.notify_all()
+                    return
+            try:
+                _write_bytes(data, self.path)
+            except BaseException as exc:  # handed to the run's thread (a full disk, say)
+                with self._cond:
+                    self._error = self._error or exc
 
 
 def load_checkpoint(path: str | Path) -> RunState:

@@ -41,7 +41,6 @@ all when it is not returned), as :class:`pipeline.study.objective.ExperimentFitn
 
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -53,6 +52,7 @@ from ..loop import legacy_callbacks, run_algorithm
 from ..problem import Problem
 from ..state import (
     RunState,
+    clone_individual,
     constrained_individual,
     evaluate_individuals,
     new_logbook,
@@ -144,7 +144,7 @@ def choose(individuals, rule: str = "knee"):
 def ranks_and_crowding(individuals) -> tuple:
     """Non-domination rank (0 = first front) and crowding distance of each individual, under
     constraint-domination; shape (n,) each. The individuals are not changed."""
-    clones = [copy.deepcopy(ind) for ind in individuals]
+    clones = [clone_individual(ind) for ind in individuals]
     for i, c in enumerate(clones):
         c.fitness.position = i
     rank = np.zeros(len(clones), dtype=int)

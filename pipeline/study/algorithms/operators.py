@@ -18,7 +18,7 @@ import numpy as np
 from deap import base
 
 from ...config import GASettings
-from ..state import Individual
+from ..state import Individual, clone_individual
 
 # --------------------------------------------------------------------------------------------
 # Operators (ports of DEAP's, with the generator passed in)
@@ -160,6 +160,7 @@ def build_toolbox(ga: GASettings, bounds, py_rng: random.Random,
         tb.register("mutate", mut_gaussian_bounded, sigma=ga.mut_sigma, low=low, up=up,
                     indpb=ga.mut_indpb, rng=py_rng)
     tb.register("select", sel_tournament, tournsize=ga.tournsize, rng=py_rng)
+    tb.register("clone", clone_individual)  # what DEAP's deepcopy gives, without its cost
     tb.register("vary", partial(var_and, toolbox=tb, cx_prob=ga.cx_prob, mut_prob=ga.mut_prob,
                                 rng=py_rng))
     return tb
