@@ -50,6 +50,7 @@ from .study.scenarios import (
     seed_plan,
     validation_scenarios,
 )
+from .study.shared import Shared
 from .study.state import RunState, load_checkpoint, write_checkpoint
 from .tables import (
     ALL_GENES,
@@ -350,6 +351,7 @@ class _RunJob:
     shipped: RunState | None = None
     meta: dict = field(default_factory=dict)  # the provenance stored in each table part
     staging: Path | None = None  # where the parts are staged (TableWriter.staging), or None
+    shared: Shared = field(default_factory=Shared)  # the batch's common scenario sets
 
 
 @dataclass
@@ -401,17 +403,23 @@ def _tune_one(job: _RunJob, extra_callbacks=()) -> _RunOutcome:
     exp, controller, seed = job.exp, job.controller, job.seed
     t_run = time.perf_counter()
     rid = run_id(controller, seed)
-    held_out = validation_scenarios(exp)
+    shared = job.shared  # the scenario sets every run of the batch shares, made once
+
+    def packed(name, scenarios):
+        return shared.get(name, lambda: pack_scenarios(scenarios(exp), exp.nominal))
+
+    held_out = shared.get("validation", lambda: validation_scenarios(exp))
     tables = experiment_tables(get_algorithm(exp.ga.algorithm).pareto,
                                exp.fitness.objective_names, bool(held_out),
                                exp.final_pick.active)
-    packed = pack_scenarios(fitness_scenarios(exp), exp.nominal)
     split = {"n_jobs": job.n_jobs, "backend": job.backend, "scheduler": job.scheduler}
-    with (BatchEvaluator(controller, packed, exp.nominal, exp.options, **split) as evaluator,
+    with (BatchEvaluator(controller, packed("fitness", fitness_scenarios), exp.nominal,
+                         exp.options, **split) as evaluator,
           (nullcontext() if not exp.final_pick.active else
-           BatchEvaluator(controller, pack_scenarios(pick_scenarios(exp), exp.nominal),
-                          exp.nominal, exp.options, **split)) as sel_eval):
-        reference = reference_fitness(exp, controller, evaluator)
+           BatchEvaluator(controller, packed("pick", pick_scenarios), exp.nominal, exp.options,
+                          **split)) as sel_eval):
+        reference = shared.get(("reference", controller),
+                               lambda: reference_fitness(exp, controller, evaluator))
         problem = Problem(exp, controller, ExperimentFitness(exp, evaluator), run_key=run_key(exp))
         with _bar(job, rid) as bar:
             path = job.out_dir / "checkpoints" / f"{rid}.pkl"
@@ -422,8 +430,8 @@ def _tune_one(job: _RunJob, extra_callbacks=()) -> _RunOutcome:
                            callbacks=[ckpt, *shown, *extra_callbacks]).state
         picked = (None if sel_eval is None or not res.finished
                   else final_pick.select(exp, res, sel_eval, rid))
-    parts = _typed(_run_tables(exp, rid, res, nominal_scenarios(exp), held_out, picked),
-                   tables)
+    nominal = shared.get("nominal", lambda: nominal_scenarios(exp))
+    parts = _typed(_run_tables(exp, rid, res, nominal, held_out, picked), tables)
     encoded = encode_parts(job.out_dir, rid, {t: df for t, df in parts.items() if t != "runs"},
                            job.meta, job.staging)
     # the chosen flag is set across the controller's runs by the committing process, maybe
@@ -441,7 +449,8 @@ def _tune_runs(exp: Experiment, out_dir: Path, algorithm, t0: float, *, n_jobs, 
     go side by side on the backend's workers (:mod:`pipeline.runpool`); only this process
     commits, each run's parts as its worker encoded them."""
     key = run_key(exp)
-    held_out = validation_scenarios(exp)
+    shared = Shared()  # what every run computes alike, once in this process
+    held_out = shared.get("validation", lambda: validation_scenarios(exp))
     result = TuneResult(exp, out_dir)
     tables = experiment_tables(get_algorithm(exp.ga.algorithm).pareto,
                                exp.fitness.objective_names,
@@ -474,7 +483,7 @@ def _tune_runs(exp: Experiment, out_dir: Path, algorithm, t0: float, *, n_jobs, 
                        bar=progress and in_process, position=None if side == 1 else i % side,
                        ship=ship, shipped=(load_checkpoint(path) if ship and resume
                                            and path.exists() else None),
-                       meta=meta, staging=staging)
+                       meta=meta, staging=staging, shared=shared)
 
     def commit(out: _RunOutcome):
         rid, res = out.rid, out.state

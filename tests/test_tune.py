@@ -3,6 +3,9 @@ the Dask backend, and bad input (one message, exit 2, nothing written)."""
 
 from __future__ import annotations
 
+import pickle
+from collections import Counter
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +16,7 @@ from pipeline import cli
 from pipeline.config import experiment_from_dict, load_experiment
 from pipeline.storage import describe, read_meta
 from pipeline.study.algorithms import ALGORITHMS, AlgorithmSpec
+from pipeline.study.shared import Shared
 from pipeline.tables import (
     ALL_GENES,
     COLUMNS,
@@ -192,6 +196,44 @@ def test_n_jobs_2_gives_the_same_tables(tiny_run, tmp_path):
     cfg, out, ref = tiny_run
     assert _tune(cfg, tmp_path, "--n-jobs", "2") == 0
     _assert_tables_equal(ref, _read(tmp_path))
+
+
+def test_a_batch_draws_its_scenarios_and_scores_the_thesis_gains_once(tiny_run, tmp_path,
+                                                                     monkeypatch):
+    import pipeline.tune as tune_mod
+
+    calls = Counter()
+
+    def counting(name, real):
+        def counted(*args, **kw):
+            calls[name] += 1
+            return real(*args, **kw)
+        return counted
+
+    for name in ("fitness_scenarios", "nominal_scenarios", "validation_scenarios",
+                 "reference_fitness"):
+        monkeypatch.setattr(tune_mod, name, counting(name, getattr(tune_mod, name)))
+    cfg, out, ref = tiny_run
+    tune_experiment(load_experiment(cfg), tmp_path, n_jobs=2, progress=False)  # 4 runs
+    assert calls == {"fitness_scenarios": 1, "nominal_scenarios": 1, "validation_scenarios": 1,
+                     "reference_fitness": 2}  # once per controller
+    _assert_tables_equal(ref, _read(tmp_path))
+
+
+def test_shared_values_are_made_once_and_not_pickled():
+    shared, made = Shared(), []
+
+    def make():
+        made.append(1)
+        return [1.0]
+
+    with ThreadPoolExecutor(4) as pool:
+        got = list(pool.map(lambda _: shared.get("k", make), range(8)))
+    assert made == [1] and all(g is got[0] for g in got)
+    with pytest.raises(ZeroDivisionError):
+        shared.get("bad", lambda: 1 / 0)
+    assert shared.get("bad", lambda: 2) == 2  # a failed make stored nothing
+    assert len(pickle.loads(pickle.dumps(shared))) == 0 < len(shared)
 
 
 def test_the_library_call_gives_the_cli_tables(tiny_run, tmp_path):
