@@ -405,7 +405,7 @@ def _tune_one(job: _RunJob, extra_callbacks=()) -> _RunOutcome:
     rid = run_id(controller, seed)
     shared = job.shared  # the scenario sets every run of the batch shares, made once
 
-    def packed(name, scenarios):
+    def packed(name, scenarios):  # a scenario set in the kernel's layout
         return shared.get(name, lambda: pack_scenarios(scenarios(exp), exp.nominal))
 
     held_out = shared.get("validation", lambda: validation_scenarios(exp))
@@ -413,13 +413,8 @@ def _tune_one(job: _RunJob, extra_callbacks=()) -> _RunOutcome:
                                exp.fitness.objective_names, bool(held_out),
                                exp.final_pick.active)
     split = {"n_jobs": job.n_jobs, "backend": job.backend, "scheduler": job.scheduler}
-    with (BatchEvaluator(controller, packed("fitness", fitness_scenarios), exp.nominal,
-                         exp.options, **split) as evaluator,
-          (nullcontext() if not exp.final_pick.active else
-           BatchEvaluator(controller, packed("pick", pick_scenarios), exp.nominal, exp.options,
-                          **split)) as sel_eval):
-        reference = shared.get(("reference", controller),
-                               lambda: reference_fitness(exp, controller, evaluator))
+    with BatchEvaluator(controller, packed("fitness", fitness_scenarios), exp.nominal,
+                        exp.options, **split) as evaluator:
         problem = Problem(exp, controller, ExperimentFitness(exp, evaluator), run_key=run_key(exp))
         with _bar(job, rid) as bar:
             path = job.out_dir / "checkpoints" / f"{rid}.pkl"
@@ -428,8 +423,14 @@ def _tune_one(job: _RunJob, extra_callbacks=()) -> _RunOutcome:
             shown = [Progress(bar)] if bar is not None else []
             res = minimize(problem, job.algorithm, seed=seed, stop_after=job.stop_after,
                            callbacks=[ckpt, *shown, *extra_callbacks]).state
-        picked = (None if sel_eval is None or not res.finished
-                  else final_pick.select(exp, res, sel_eval, rid))
+        # made after the run (as the pick's scenarios): a run beside it may have made it meanwhile
+        reference = shared.get(("reference", controller),
+                               lambda: reference_fitness(exp, controller, evaluator))
+    picked = None
+    if exp.final_pick.active and res.finished:
+        with BatchEvaluator(controller, packed("pick", pick_scenarios), exp.nominal,
+                            exp.options, **split) as sel_eval:
+            picked = final_pick.select(exp, res, sel_eval, rid)
     nominal = shared.get("nominal", lambda: nominal_scenarios(exp))
     parts = _typed(_run_tables(exp, rid, res, nominal, held_out, picked), tables)
     encoded = encode_parts(job.out_dir, rid, {t: df for t, df in parts.items() if t != "runs"},
@@ -453,8 +454,7 @@ def _tune_runs(exp: Experiment, out_dir: Path, algorithm, t0: float, *, n_jobs, 
     held_out = shared.get("validation", lambda: validation_scenarios(exp))
     result = TuneResult(exp, out_dir)
     tables = experiment_tables(get_algorithm(exp.ga.algorithm).pareto,
-                               exp.fitness.objective_names,
-                               bool(held_out), exp.final_pick.active)
+                               exp.fitness.objective_names, bool(held_out), exp.final_pick.active)
     writer = TableWriter(out_dir, tuple(tables))
     parts = []
     runs_parts = {}  # run_id -> its runs row encoded with each value of chosen

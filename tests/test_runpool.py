@@ -55,3 +55,20 @@ def test_an_error_cancels_the_rest_and_stops_the_running_runs_at_a_generation():
     assert 1 in stopped  # the run beside the failed one stopped early
     for f in futures[1:]:  # and no other ran to its end: stopped, or never started
         assert f.cancelled() or isinstance(f.exception(), Cancelled)
+
+
+def test_runs_side_by_side_hand_the_gil_over_sooner_and_leave_the_interval_as_it_was():
+    import sys
+
+    from pipeline.runpool import RUN_SWITCH_S
+
+    before = sys.getswitchinterval()
+    assert before > RUN_SWITCH_S
+    with RunPool(2, "threading") as pool:
+        assert pool.submit(sys.getswitchinterval).result() == RUN_SWITCH_S
+    assert sys.getswitchinterval() == before
+    with pytest.raises(ZeroDivisionError), RunPool(2, "threading") as pool:
+        pool.submit(lambda: 1 / 0).result()
+    assert sys.getswitchinterval() == before
+    with RunPool(1, "threading"):  # one run at a time shares the GIL with nobody
+        assert sys.getswitchinterval() == before

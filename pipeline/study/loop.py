@@ -106,7 +106,7 @@ class Checkpoint(Callback):
         self._writer.flush()
 
     def on_exit(self) -> None:
-        self._writer.flush()
+        self._writer.close()
 
 
 class Progress(Callback):

@@ -269,15 +269,20 @@ class CheckpointWriter:
     bytes to the thread; a checkpoint still waiting when a newer one comes is dropped. The file
     is always one whole checkpoint of some generation, and a run resumed from any of them
     continues bit for bit. :meth:`flush` waits until the newest one is on disk and raises the
-    error a write met, if any (also at the next :meth:`put`). The thread lives only while there
-    is something to write.
+    error a write met, if any (also at the next :meth:`put`); :meth:`close` flushes and ends
+    the thread. The thread is started at the first put and kept between generations (starting
+    one per generation cost more than the write under load); it ends by itself after
+    :data:`IDLE_S` without a put, and is a daemon: a writer that is never closed cannot hold
+    the interpreter at exit (a write cut off there leaves the previous checkpoint whole).
     """
+
+    IDLE_S = 2.0
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
         self._cond = threading.Condition()
         self._pending: bytes | None = None
-        self._running = False
+        self._busy = self._running = self._closing = False
         self._error: BaseException | None = None
 
     def put(self, saved: dict) -> None:
@@ -285,18 +290,27 @@ class CheckpointWriter:
         data = pickle.dumps(saved, protocol=pickle.HIGHEST_PROTOCOL)
         with self._cond:
             self._raise()
-            self._pending = data
-            if not self._running:
+            self._pending, self._closing = data, False
+            if self._running:
+                self._cond.notify_all()
+            else:
                 self._running = True
-                threading.Thread(target=self._drain, name=f"twmr checkpoint {self.path.name}"
-                                 ).start()
+                threading.Thread(target=self._drain, daemon=True,
+                                 name=f"twmr checkpoint {self.path.name}").start()
 
     def flush(self) -> None:
         """Wait until the last checkpoint put is written; raise a write's error."""
         with self._cond:
-            while self._running:
+            while self._pending is not None or self._busy:
                 self._cond.wait()
             self._raise()
+
+    def close(self) -> None:
+        """:meth:`flush`, then end the thread."""
+        with self._cond:
+            self._closing = True
+            self._cond.notify_all()
+        self.flush()
 
     def _raise(self) -> None:
         if self._error is not None:
@@ -306,16 +320,21 @@ class CheckpointWriter:
     def _drain(self) -> None:
         while True:
             with self._cond:
-                data, self._pending = self._pending, None
-                if data is None:
+                if self._pending is None and not self._closing:
+                    self._cond.wait(self.IDLE_S)
+                if self._pending is None:
                     self._running = False
-                    self._cond.notify_all()
                     return
+                data, self._pending, self._busy = self._pending, None, True
             try:
                 _write_bytes(data, self.path)
             except BaseException as exc:  # handed to the run's thread (a full disk, say)
                 with self._cond:
                     self._error = self._error or exc
+            finally:
+                with self._cond:
+                    self._busy = False
+                    self._cond.notify_all()
 
 
 def load_checkpoint(path: str | Path) -> RunState:
