@@ -90,15 +90,19 @@ class BatchEvaluator:
     n_jobs : int — number of chunks and workers (>= 1)
     backend : {'threading', 'loky', 'dask'}
     scheduler : str, optional — Dask scheduler address (required for backend 'dask')
+    threads : callable, optional (threading) — ``threads()`` is how many of the ``n_jobs``
+        threads one call may use now (a run beside others: one; the last run of a batch:
+        the workers the others left, :meth:`pipeline.runpool.RunPool.share`); by default all
     """
 
     def __init__(self, controller: str, packed: PackedScenarios, nominal: RobotParams,
                  options: ControllerOptions, n_jobs: int = 2, backend: str = "threading",
-                 scheduler: str | None = None):
+                 scheduler: str | None = None, threads=None):
         check_execution(n_jobs, backend, scheduler)
         self.controller, self.packed = controller, packed
         self.nominal, self.options = nominal, options
         self.n_jobs, self.backend, self.scheduler = n_jobs, backend, scheduler
+        self.threads = threads
         self._executor = None
         self._client = None
 
@@ -138,7 +142,8 @@ class BatchEvaluator:
         self.open()
         if self.backend == "threading":
             # the fast kernel's (scenario, block) items are split, not the rows
-            return evaluate_batch(self.controller, genes, *args, n_threads=self.n_jobs,
+            n = self.n_jobs if self.threads is None else max(1, min(self.n_jobs, self.threads()))
+            return evaluate_batch(self.controller, genes, *args, n_threads=n,
                                   executor=self._executor)
         task = partial(evaluate_rows, self.controller, genes, *args)
         n = genes.shape[0]

@@ -94,6 +94,8 @@ class RunPool:
         self.cancel = threading.Event()
         self._executor = self._client = None
         self._switch = None  # the switch interval to restore at the end
+        self._count = threading.Lock()
+        self._queued = self._running = 0  # threading: runs waiting for a worker, and running
 
     def __enter__(self) -> RunPool:
         self._executor, self._client = open_pool(self.backend, self.n_workers, self.scheduler,
@@ -128,7 +130,29 @@ class RunPool:
     def submit(self, fn, *args):
         if self._client is not None:
             return self._client.submit(fn, *args, pure=False)
+        if self.in_process:
+            with self._count:
+                self._queued += 1
+            return self._executor.submit(self._counted, fn, *args)
         return self._executor.submit(fn, *args)
+
+    def _counted(self, fn, *args):
+        with self._count:
+            self._queued, self._running = self._queued - 1, self._running + 1
+        try:
+            return fn(*args)
+        finally:
+            with self._count:
+                self._running -= 1
+
+    def share(self, inner: int) -> int:
+        """How many threads each running run may split its evaluations over now (threading):
+        ``inner`` while runs wait for a worker; once none waits, the workers over the runs
+        still running, so that the batch's last runs use the cores the others left."""
+        with self._count:
+            if self._queued or not self._running:
+                return inner
+            return max(inner, inner * self.n_workers // self._running)
 
     def in_order(self, futures: list):
         """Each future's result, in the order of ``futures``."""

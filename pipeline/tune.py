@@ -21,12 +21,12 @@ import threading
 import time
 from contextlib import nullcontext
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from twmr_core import pack_scenarios
 from twmr_core.params import DEFAULT_GAINS, GENE_NAMES, thesis_robot
 
 from .api import Checkpoint, Problem, Progress, minimize
@@ -352,6 +352,7 @@ class _RunJob:
     meta: dict = field(default_factory=dict)  # the provenance stored in each table part
     staging: Path | None = None  # where the parts are staged (TableWriter.staging), or None
     shared: Shared = field(default_factory=Shared)  # the batch's common scenario sets
+    threads: object = None  # a run in this process: threads per evaluation now (RunPool.share)
 
 
 @dataclass
@@ -404,16 +405,12 @@ def _tune_one(job: _RunJob, extra_callbacks=()) -> _RunOutcome:
     t_run = time.perf_counter()
     rid = run_id(controller, seed)
     shared = job.shared  # the scenario sets every run of the batch shares, made once
-
-    def packed(name, scenarios):  # a scenario set in the kernel's layout
-        return shared.get(name, lambda: pack_scenarios(scenarios(exp), exp.nominal))
-
     held_out = shared.get("validation", lambda: validation_scenarios(exp))
     tables = experiment_tables(get_algorithm(exp.ga.algorithm).pareto,
-                               exp.fitness.objective_names, bool(held_out),
-                               exp.final_pick.active)
-    split = {"n_jobs": job.n_jobs, "backend": job.backend, "scheduler": job.scheduler}
-    with BatchEvaluator(controller, packed("fitness", fitness_scenarios), exp.nominal,
+                               exp.fitness.objective_names, bool(held_out), exp.final_pick.active)
+    split = {"n_jobs": job.n_jobs, "backend": job.backend, "scheduler": job.scheduler,
+             "threads": job.threads}
+    with BatchEvaluator(controller, shared.packed("fitness", exp, fitness_scenarios), exp.nominal,
                         exp.options, **split) as evaluator:
         problem = Problem(exp, controller, ExperimentFitness(exp, evaluator), run_key=run_key(exp))
         with _bar(job, rid) as bar:
@@ -428,7 +425,7 @@ def _tune_one(job: _RunJob, extra_callbacks=()) -> _RunOutcome:
                                lambda: reference_fitness(exp, controller, evaluator))
     picked = None
     if exp.final_pick.active and res.finished:
-        with BatchEvaluator(controller, packed("pick", pick_scenarios), exp.nominal,
+        with BatchEvaluator(controller, shared.packed("pick", exp, pick_scenarios), exp.nominal,
                             exp.options, **split) as sel_eval:
             picked = final_pick.select(exp, res, sel_eval, rid)
     nominal = shared.get("nominal", lambda: nominal_scenarios(exp))
@@ -477,13 +474,15 @@ def _tune_runs(exp: Experiment, out_dir: Path, algorithm, t0: float, *, n_jobs, 
 
     def job(c, s, i, in_process):
         n, how = (n_jobs, backend) if side == 1 else (inner, "threading")
+        shares = side > 1 and in_process  # the last runs take the threads the others left
         path = out_dir / "checkpoints" / f"{run_id(c, s)}.pkl"
-        return _RunJob(exp, algorithm, c, s, out_dir, resume, stop_after, n, how,
-                       scheduler if how == "dask" else None,
+        return _RunJob(exp, algorithm, c, s, out_dir, resume, stop_after,
+                       max(n, n_jobs) if shares else n, how, scheduler if how == "dask" else None,
                        bar=progress and in_process, position=None if side == 1 else i % side,
                        ship=ship, shipped=(load_checkpoint(path) if ship and resume
                                            and path.exists() else None),
-                       meta=meta, staging=staging, shared=shared)
+                       meta=meta, staging=staging, shared=shared,
+                       threads=partial(pool.share, inner) if shares else None)
 
     def commit(out: _RunOutcome):
         rid, res = out.rid, out.state

@@ -72,3 +72,21 @@ def test_runs_side_by_side_hand_the_gil_over_sooner_and_leave_the_interval_as_it
     assert sys.getswitchinterval() == before
     with RunPool(1, "threading"):  # one run at a time shares the GIL with nobody
         assert sys.getswitchinterval() == before
+
+
+def test_the_last_run_of_a_batch_splits_over_the_workers_the_others_left():
+    with RunPool(2, "threading") as pool:
+        release, both = threading.Event(), threading.Barrier(2)
+        waiting = [pool.submit(release.wait, 5) for _ in range(3)]  # the third waits
+        assert pool.share(1) == 1
+        release.set()
+        assert all(f.result() for f in waiting)
+
+        def pair():
+            both.wait(5)
+            share = pool.share(1)  # two runs, none waiting: one thread each
+            both.wait(5)
+            return share
+
+        assert [f.result() for f in [pool.submit(pair), pool.submit(pair)]] == [1, 1]
+        assert pool.submit(pool.share, 1).result() == 2  # alone: both workers

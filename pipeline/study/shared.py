@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import threading
 
+from twmr_core import pack_scenarios
+
 __all__ = ["Shared"]
 
 
@@ -47,6 +49,11 @@ class Shared:
             with self._lock:
                 self._values[key] = value
             return value
+
+    def packed(self, name: str, exp, scenarios):
+        """``scenarios(exp)`` in the kernel's layout (:func:`twmr_core.pack_scenarios` on
+        ``exp.nominal``), stored under ``name``."""
+        return self.get(name, lambda: pack_scenarios(scenarios(exp), exp.nominal))
 
     def __len__(self) -> int:
         return len(self._values)
