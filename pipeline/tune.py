@@ -21,12 +21,12 @@ import threading
 import time
 from contextlib import nullcontext
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from twmr_core import pack_scenarios
 from twmr_core.params import DEFAULT_GAINS, GENE_NAMES, thesis_robot
 
 from .api import Checkpoint, Problem, Progress, minimize
@@ -50,6 +50,7 @@ from .study.scenarios import (
     seed_plan,
     validation_scenarios,
 )
+from .study.shared import Shared
 from .study.state import RunState, load_checkpoint, write_checkpoint
 from .tables import (
     ALL_GENES,
@@ -350,6 +351,8 @@ class _RunJob:
     shipped: RunState | None = None
     meta: dict = field(default_factory=dict)  # the provenance stored in each table part
     staging: Path | None = None  # where the parts are staged (TableWriter.staging), or None
+    shared: Shared = field(default_factory=Shared)  # the batch's common scenario sets
+    threads: object = None  # a run in this process: threads per evaluation now (RunPool.share)
 
 
 @dataclass
@@ -401,17 +404,14 @@ def _tune_one(job: _RunJob, extra_callbacks=()) -> _RunOutcome:
     exp, controller, seed = job.exp, job.controller, job.seed
     t_run = time.perf_counter()
     rid = run_id(controller, seed)
-    held_out = validation_scenarios(exp)
+    shared = job.shared  # the scenario sets every run of the batch shares, made once
+    held_out = shared.get("validation", lambda: validation_scenarios(exp))
     tables = experiment_tables(get_algorithm(exp.ga.algorithm).pareto,
-                               exp.fitness.objective_names, bool(held_out),
-                               exp.final_pick.active)
-    packed = pack_scenarios(fitness_scenarios(exp), exp.nominal)
-    split = {"n_jobs": job.n_jobs, "backend": job.backend, "scheduler": job.scheduler}
-    with (BatchEvaluator(controller, packed, exp.nominal, exp.options, **split) as evaluator,
-          (nullcontext() if not exp.final_pick.active else
-           BatchEvaluator(controller, pack_scenarios(pick_scenarios(exp), exp.nominal),
-                          exp.nominal, exp.options, **split)) as sel_eval):
-        reference = reference_fitness(exp, controller, evaluator)
+                               exp.fitness.objective_names, bool(held_out), exp.final_pick.active)
+    split = {"n_jobs": job.n_jobs, "backend": job.backend, "scheduler": job.scheduler,
+             "threads": job.threads}
+    with BatchEvaluator(controller, shared.packed("fitness", exp, fitness_scenarios), exp.nominal,
+                        exp.options, **split) as evaluator:
         problem = Problem(exp, controller, ExperimentFitness(exp, evaluator), run_key=run_key(exp))
         with _bar(job, rid) as bar:
             path = job.out_dir / "checkpoints" / f"{rid}.pkl"
@@ -420,10 +420,16 @@ def _tune_one(job: _RunJob, extra_callbacks=()) -> _RunOutcome:
             shown = [Progress(bar)] if bar is not None else []
             res = minimize(problem, job.algorithm, seed=seed, stop_after=job.stop_after,
                            callbacks=[ckpt, *shown, *extra_callbacks]).state
-        picked = (None if sel_eval is None or not res.finished
-                  else final_pick.select(exp, res, sel_eval, rid))
-    parts = _typed(_run_tables(exp, rid, res, nominal_scenarios(exp), held_out, picked),
-                   tables)
+        # made after the run (as the pick's scenarios): a run beside it may have made it meanwhile
+        reference = shared.get(("reference", controller),
+                               lambda: reference_fitness(exp, controller, evaluator))
+    picked = None
+    if exp.final_pick.active and res.finished:
+        with BatchEvaluator(controller, shared.packed("pick", exp, pick_scenarios), exp.nominal,
+                            exp.options, **split) as sel_eval:
+            picked = final_pick.select(exp, res, sel_eval, rid)
+    nominal = shared.get("nominal", lambda: nominal_scenarios(exp))
+    parts = _typed(_run_tables(exp, rid, res, nominal, held_out, picked), tables)
     encoded = encode_parts(job.out_dir, rid, {t: df for t, df in parts.items() if t != "runs"},
                            job.meta, job.staging)
     # the chosen flag is set across the controller's runs by the committing process, maybe
@@ -441,11 +447,11 @@ def _tune_runs(exp: Experiment, out_dir: Path, algorithm, t0: float, *, n_jobs, 
     go side by side on the backend's workers (:mod:`pipeline.runpool`); only this process
     commits, each run's parts as its worker encoded them."""
     key = run_key(exp)
-    held_out = validation_scenarios(exp)
+    shared = Shared()  # what every run computes alike, once in this process
+    held_out = shared.get("validation", lambda: validation_scenarios(exp))
     result = TuneResult(exp, out_dir)
     tables = experiment_tables(get_algorithm(exp.ga.algorithm).pareto,
-                               exp.fitness.objective_names,
-                               bool(held_out), exp.final_pick.active)
+                               exp.fitness.objective_names, bool(held_out), exp.final_pick.active)
     writer = TableWriter(out_dir, tuple(tables))
     parts = []
     runs_parts = {}  # run_id -> its runs row encoded with each value of chosen
@@ -468,13 +474,15 @@ def _tune_runs(exp: Experiment, out_dir: Path, algorithm, t0: float, *, n_jobs, 
 
     def job(c, s, i, in_process):
         n, how = (n_jobs, backend) if side == 1 else (inner, "threading")
+        shares = side > 1 and in_process  # the last runs take the threads the others left
         path = out_dir / "checkpoints" / f"{run_id(c, s)}.pkl"
-        return _RunJob(exp, algorithm, c, s, out_dir, resume, stop_after, n, how,
-                       scheduler if how == "dask" else None,
+        return _RunJob(exp, algorithm, c, s, out_dir, resume, stop_after,
+                       max(n, n_jobs) if shares else n, how, scheduler if how == "dask" else None,
                        bar=progress and in_process, position=None if side == 1 else i % side,
                        ship=ship, shipped=(load_checkpoint(path) if ship and resume
                                            and path.exists() else None),
-                       meta=meta, staging=staging)
+                       meta=meta, staging=staging, shared=shared,
+                       threads=partial(pool.share, inner) if shares else None)
 
     def commit(out: _RunOutcome):
         rid, res = out.rid, out.state
