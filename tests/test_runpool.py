@@ -55,3 +55,38 @@ def test_an_error_cancels_the_rest_and_stops_the_running_runs_at_a_generation():
     assert 1 in stopped  # the run beside the failed one stopped early
     for f in futures[1:]:  # and no other ran to its end: stopped, or never started
         assert f.cancelled() or isinstance(f.exception(), Cancelled)
+
+
+def test_runs_side_by_side_hand_the_gil_over_sooner_and_leave_the_interval_as_it_was():
+    import sys
+
+    from pipeline.runpool import RUN_SWITCH_S
+
+    before = sys.getswitchinterval()
+    assert before > RUN_SWITCH_S
+    with RunPool(2, "threading") as pool:
+        assert pool.submit(sys.getswitchinterval).result() == RUN_SWITCH_S
+    assert sys.getswitchinterval() == before
+    with pytest.raises(ZeroDivisionError), RunPool(2, "threading") as pool:
+        pool.submit(lambda: 1 / 0).result()
+    assert sys.getswitchinterval() == before
+    with RunPool(1, "threading"):  # one run at a time shares the GIL with nobody
+        assert sys.getswitchinterval() == before
+
+
+def test_the_last_run_of_a_batch_splits_over_the_workers_the_others_left():
+    with RunPool(2, "threading") as pool:
+        release, both = threading.Event(), threading.Barrier(2)
+        waiting = [pool.submit(release.wait, 5) for _ in range(3)]  # the third waits
+        assert pool.share(1) == 1
+        release.set()
+        assert all(f.result() for f in waiting)
+
+        def pair():
+            both.wait(5)
+            share = pool.share(1)  # two runs, none waiting: one thread each
+            both.wait(5)
+            return share
+
+        assert [f.result() for f in [pool.submit(pair), pool.submit(pair)]] == [1, 1]
+        assert pool.submit(pool.share, 1).result() == 2  # alone: both workers
