@@ -491,10 +491,12 @@ def run(args) -> int:
             batch_s = None
             if "batch" in wanted or "report" in wanted:
                 batch_s = step("batch", bench_batch.batch_section, tab, exp, Path(results),
-                               args.quick or "batch" not in wanted)
+                               args.quick or "batch" not in wanted,
+                               min(args.repeats, 3) if "batch" in wanted else 1)
             if "startup" in wanted:
                 step("startup", bench_batch.startup_section, tab,
-                     args.config or DEFAULT_CONFIG, args.repeats)
+                     args.config or DEFAULT_CONFIG, args.repeats,
+                     lambda: _ga_wall(exp, "afsmc", 1, args.repeats))
             if "report" in wanted:
                 step("report", bench_batch.report_section, tab, Path(results), batch_s,
                      args.repeats)

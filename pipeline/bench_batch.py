@@ -47,20 +47,29 @@ def _process_wall(argv: list, repeats: int, cwd: Path = ROOT, ok=(0,)) -> float:
     return best
 
 
-def batch_section(tab, exp, results: Path, quick: bool) -> float:
+def batch_section(tab, exp, results: Path, quick: bool, repeats: int = 1) -> float:
     """The batch of ``exp`` (every controller x seed) with n_jobs 1 and 2 (threading), and on a
-    local Dask cluster of 2 worker processes; leaves the n_jobs 2 tables in ``results`` and
-    returns that batch's wall time [s]."""
+    local Dask cluster of 2 worker processes, each the fastest of ``repeats`` (n_jobs 1 and 2
+    alternated, so that a change of the machine's load falls on both); leaves the n_jobs 2
+    tables in ``results`` and returns that batch's wall time [s]."""
     runs = len(exp.controllers) * len(exp.seeds)
-    with tempfile.TemporaryDirectory() as tmp:
-        one = _timed_tune(exp, tmp, n_jobs=1)
-    two = _timed_tune(exp, results, n_jobs=2)
+    repeats = max(1, repeats)
+    one = two = float("inf")
+    for _ in range(repeats):
+        with tempfile.TemporaryDirectory() as tmp:
+            one = min(one, _timed_tune(exp, tmp, n_jobs=1))
+        two = min(two, _timed_tune(exp, results, n_jobs=2))
+    best = f"fastest of {repeats}, alternated" if repeats > 1 else "one batch each"
     tab.add("batch", f"{exp.name} batch ({runs} runs + tables), n_jobs=1", one, "s",
             note="pipeline.tune.tune_experiment with checkpoints and tables, as `make tune`")
     ratio = two / one
     tab.add("batch", f"{exp.name} batch, n_jobs=2 (threading: runs side by side)", two, "s",
             baseline=one, ratio=ratio, target=TARGET_BATCH_RATIO,
-            met=ratio <= TARGET_BATCH_RATIO, note="ratio: n_jobs 2 / n_jobs 1")
+            met=ratio <= TARGET_BATCH_RATIO, note=f"ratio: n_jobs 2 / n_jobs 1 ({best})")
+    ser, par = _two_thread_ceiling(max(5, 3 * repeats))
+    tab.add("batch", "ceiling: two kernel batches on 2 threads, against in turn", par, "s",
+            baseline=ser, ratio=par / ser,
+            note="no Python between the kernel calls: what two cores give this kernel here")
     tab.add("batch", f"  {exp.name} batch, n_jobs=2, against {TARGET_TUNE_S:g} s", two, "s",
             target=TARGET_TUNE_S, met=two <= TARGET_TUNE_S, note="the `make tune` target")
     if quick:
@@ -73,14 +82,53 @@ def batch_section(tab, exp, results: Path, quick: bool) -> float:
                        dashboard_address=None) as cluster,
           Client(cluster) as client):
         client.run(_load_kernels)  # each worker loads the cached kernels once, as it would
-        with tempfile.TemporaryDirectory() as tmp:
-            dask = _timed_tune(exp, tmp, n_jobs=2, backend="dask",
-                               scheduler=cluster.scheduler_address)
+        dask = float("inf")
+        for _ in range(repeats):
+            with tempfile.TemporaryDirectory() as tmp:
+                dask = min(dask, _timed_tune(exp, tmp, n_jobs=2, backend="dask",
+                                             scheduler=cluster.scheduler_address))
     ratio = dask / two
     tab.add("batch", f"{exp.name} batch on a local Dask cluster, 2 worker processes", dask, "s",
             baseline=two, ratio=ratio, target=TARGET_DASK_RATIO, met=ratio <= TARGET_DASK_RATIO,
-            note="one task per run; workers warmed; ratio: against threading n_jobs 2")
+            note=f"one task per run; workers warmed; ratio: against threading n_jobs 2 "
+                 f"(fastest of {repeats})")
     return two
+
+
+def _two_thread_ceiling(repeats: int) -> tuple:
+    """Fastest of ``repeats`` (alternated) wall times [s] of two fast-kernel batches (320
+    individuals near the thesis gains x the 4 thesis scenarios each) run in turn in one thread,
+    and side by side in two: the batch's ratio cannot beat theirs, since its runs are that
+    kernel plus the GA's Python."""
+    import threading
+
+    import numpy as np
+
+    from twmr_core import THESIS_SCENARIOS, evaluate_batch, pack_scenarios
+    from twmr_core.params import DEFAULT_GAINS
+
+    packed = pack_scenarios(THESIS_SCENARIOS)
+    noise = np.random.default_rng(0).standard_normal((320, 11))
+    genes = np.array(DEFAULT_GAINS["afsmc"]) * (1.0 + 0.01 * noise)
+    evaluate_batch("afsmc", genes[:2], packed)  # loaded before the clock starts
+
+    def one():
+        evaluate_batch("afsmc", genes, packed)
+
+    ser = par = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        one()
+        one()
+        ser = min(ser, time.perf_counter() - t0)
+        threads = [threading.Thread(target=one) for _ in range(2)]
+        t0 = time.perf_counter()
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        par = min(par, time.perf_counter() - t0)
+    return ser, par
 
 
 def _load_kernels() -> None:
@@ -96,10 +144,12 @@ def _load_kernels() -> None:
         simulate(c, DEFAULT_GAINS[c], sc[0])
 
 
-def startup_section(tab, config: str, repeats: int) -> None:
+def startup_section(tab, config: str, repeats: int, ga_alone=None) -> None:
     """``--help`` and input errors against ``python -c pass``; a whole ``twmr tune`` process
     of one run of the experiment file ``config`` (``--controllers afsmc --seeds 1``) against
-    the GA run inside it (its ``wall_s`` in the runs table it wrote)."""
+    that GA run alone: ``ga_alone()`` [s], the same run in this process with the kernel loaded
+    and warm (the process's own ``wall_s`` includes the first load of the kernel from the
+    cache, which belongs to the start-up), or, without it, the ``wall_s`` of its runs table."""
     import pandas as pd
 
     py = sys.executable
@@ -136,12 +186,16 @@ def startup_section(tab, config: str, repeats: int) -> None:
             ga = float(pd.read_parquet(name / "runs.parquet")["wall_s"].iloc[0])
             if best is None or wall < best[0]:
                 best = (wall, ga)
-    wall, ga = best
+    wall, wall_s = best
+    ga = wall_s if ga_alone is None else ga_alone()
     ratio = wall / ga
+    note = ("ratio: against the run's own GA wall time (wall_s of its runs table)"
+            if ga_alone is None else
+            f"ratio: against the same GA run in this process, kernel warm; the process's own "
+            f"wall_s {wall_s:.2f} s")
     tab.add("startup", "whole twmr tune process, --controllers afsmc --seeds 1", wall, "s",
             baseline=ga, ratio=ratio, target=TARGET_PROCESS_RATIO,
-            met=ratio <= TARGET_PROCESS_RATIO,
-            note="ratio: against the run's own GA wall time (wall_s of its runs table)")
+            met=ratio <= TARGET_PROCESS_RATIO, note=note)
 
 
 def report_section(tab, results: Path, batch_s: float, repeats: int) -> None:
