@@ -20,7 +20,6 @@ its own settings and seed, so the tables are the same, bit for bit, whatever run
 
 from __future__ import annotations
 
-import sys
 import threading
 
 from .backends import check_execution, open_pool
@@ -29,14 +28,6 @@ from .backends import check_execution, open_pool
 class Cancelled(Exception):
     """Raised inside a run on a thread whose batch was interrupted (Ctrl-C, another run's
     error), after the generation it was evaluating (and its checkpoint) is done."""
-
-
-# The interpreter's switch interval while runs share this process's GIL [s]. A run coming back
-# from the kernel (or from any call that released the GIL) waits for the GIL until the other
-# run's Python gives it up, at the latest after the switch interval (5 ms by default), with its
-# core idle meanwhile; a thesis run does that a few times a generation. Python's own cost of a
-# switch is microseconds.
-RUN_SWITCH_S = 0.0005
 
 
 def split_jobs(n_jobs: int, n_runs: int) -> tuple[int, int]:
@@ -93,16 +84,12 @@ class RunPool:
         self.n_workers, self.backend, self.scheduler = n_workers, backend, scheduler
         self.cancel = threading.Event()
         self._executor = self._client = None
-        self._switch = None  # the switch interval to restore at the end
         self._count = threading.Lock()
         self._queued = self._running = 0  # threading: runs waiting for a worker, and running
 
     def __enter__(self) -> RunPool:
         self._executor, self._client = open_pool(self.backend, self.n_workers, self.scheduler,
                                                  "twmr-run")
-        if self.in_process and self.n_workers > 1 and sys.getswitchinterval() > RUN_SWITCH_S:
-            self._switch = sys.getswitchinterval()
-            sys.setswitchinterval(RUN_SWITCH_S)
         return self
 
     def __exit__(self, exc_type, exc, tb):
@@ -117,10 +104,6 @@ class RunPool:
         if self._client is not None:
             self._client.close()
             self._client = None
-        if self._switch is not None:  # the runs are over
-            if sys.getswitchinterval() == RUN_SWITCH_S:  # unless someone changed it since
-                sys.setswitchinterval(self._switch)
-            self._switch = None
 
     @property
     def in_process(self) -> bool:

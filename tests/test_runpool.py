@@ -57,23 +57,6 @@ def test_an_error_cancels_the_rest_and_stops_the_running_runs_at_a_generation():
         assert f.cancelled() or isinstance(f.exception(), Cancelled)
 
 
-def test_runs_side_by_side_hand_the_gil_over_sooner_and_leave_the_interval_as_it_was():
-    import sys
-
-    from pipeline.runpool import RUN_SWITCH_S
-
-    before = sys.getswitchinterval()
-    assert before > RUN_SWITCH_S
-    with RunPool(2, "threading") as pool:
-        assert pool.submit(sys.getswitchinterval).result() == RUN_SWITCH_S
-    assert sys.getswitchinterval() == before
-    with pytest.raises(ZeroDivisionError), RunPool(2, "threading") as pool:
-        pool.submit(lambda: 1 / 0).result()
-    assert sys.getswitchinterval() == before
-    with RunPool(1, "threading"):  # one run at a time shares the GIL with nobody
-        assert sys.getswitchinterval() == before
-
-
 def test_the_last_run_of_a_batch_splits_over_the_workers_the_others_left():
     with RunPool(2, "threading") as pool:
         release, both = threading.Event(), threading.Barrier(2)
