@@ -194,6 +194,22 @@ def test_the_checkpoint_writer_ends_with_the_newest_state_and_raises_a_write_err
     bad.flush()  # raised once
 
 
+def test_checkpoint_writer_without_a_thread_writes_in_the_callers(tmp_path, monkeypatch):
+    """A process out of threads still gets every checkpoint, and flush does not hang."""
+    import pickle
+    import threading
+
+    def no_thread(self):
+        raise RuntimeError("can't start new thread")
+
+    monkeypatch.setattr(threading.Thread, "start", no_thread)
+    writer = CheckpointWriter(tmp_path / "c.pkl")
+    for gen in range(3):
+        writer.put({"gen": gen})
+        assert pickle.loads((tmp_path / "c.pkl").read_bytes()) == {"gen": gen}
+    writer.close()
+
+
 @pytest.mark.parametrize("backend", ["loky", "threading"])
 def test_evaluator_splits_any_batch_size_over_its_workers(tiny, backend):
     exp, packed = tiny

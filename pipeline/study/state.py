@@ -293,10 +293,17 @@ class CheckpointWriter:
             self._pending, self._closing = data, False
             if self._running:
                 self._cond.notify_all()
+                return
+            thread = threading.Thread(target=self._drain, daemon=True,
+                                      name=f"twmr checkpoint {self.path.name}")
+            try:
+                thread.start()  # it waits for this lock before it reads any state
+            except RuntimeError:  # no thread to be had: the checkpoint is written here
+                self._pending = None
             else:
                 self._running = True
-                threading.Thread(target=self._drain, daemon=True,
-                                 name=f"twmr checkpoint {self.path.name}").start()
+                return
+        _write_bytes(data, self.path)
 
     def flush(self) -> None:
         """Wait until the last checkpoint put is written; raise a write's error."""
