@@ -27,7 +27,8 @@ def children_cpu() -> float:
 
 def in_fresh_process(code: str, env_extra: dict, timeout: float = 600.0) -> tuple:
     """Run ``code`` in a fresh interpreter; return (its last stdout line as JSON, wall [s],
-    CPU [s] (user + system of that process))."""
+    CPU [s] (user + system of that process and of any child it waited for, such as the
+    compile-ahead child))."""
     env = dict(os.environ)
     env.update(env_extra)
     cpu0 = children_cpu()

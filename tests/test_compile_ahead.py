@@ -23,10 +23,12 @@ class _Recorder:
 
     def __init__(self, argv, **kw):
         self.argv, self.env, self.waited = argv, kw.get("env"), 0
+        self.returncode = None
         _Recorder.calls.append(self)
 
-    def wait(self):
+    def wait(self, timeout=None):
         self.waited += 1
+        self.returncode = 0
         return 0
 
 
@@ -52,7 +54,16 @@ def test_the_first_fast_use_starts_one_child_for_the_reference_steps(fresh_state
     assert child.argv[1:] == ["-m", "twmr_core.warmup", "--child", "2,3"]
     assert child.env[compile_ahead.ENV] == "0"  # a child never starts its own
     compile_ahead.before_reference()
-    assert child.waited == 1
+    compile_ahead.before_reference()
+    assert child.waited == 1  # once it ended, not again
+
+
+def test_a_child_that_hangs_is_killed_and_not_waited_for_forever(monkeypatch):
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    monkeypatch.setattr(compile_ahead, "_child", child)
+    compile_ahead.wait(timeout=0.2)
+    assert child.returncode is not None and child.returncode != 0  # killed, not ended
+    compile_ahead.before_reference()  # returns at once: the child is gone
 
 
 @pytest.mark.parametrize("how", ["env", "one_cpu", "warm", "disabled"])

@@ -16,8 +16,10 @@ simulate``, may never need the fast one, so nothing is compiled ahead for it), a
 a child (``TWMR_COMPILE_AHEAD=0`` in its environment; set it to switch this off). Numba writes
 each cache file to a temporary name and renames it, so the child and this process never read
 a half-written entry. A child that fails costs nothing but its time: this process then
-compiles the kernel itself. This process waits for its child at exit, so that no child writes
-into a cache after its parent is gone.
+compiles the kernel itself; so it does after killing a child that has not ended within
+:data:`WAIT_S`, which no compile on a loaded machine comes near. At a normal exit this process
+waits for its child, so that no child writes into a cache after its parent is gone; a parent
+killed by a signal leaves its child to finish, which writes whole cache entries only.
 """
 
 from __future__ import annotations
@@ -30,6 +32,10 @@ import sys
 import threading
 
 ENV = "TWMR_COMPILE_AHEAD"
+
+# Seconds this process waits for its child before it kills it and compiles the kernel itself
+# (the child's compile takes about 5 s on a 2-core AMD EPYC, several times that under load).
+WAIT_S = 300.0
 
 # The warm-up steps (twmr_core.warmup._steps, 1-based) that fill the reference kernel's cache:
 # the reference batch kernel and the logged run.
@@ -111,9 +117,15 @@ def before_reference() -> None:
         wait()
 
 
-def wait() -> None:
-    """Wait for the child compiling the reference kernel, if any (a no-op once it ended)."""
-    if _child is not None:
+def wait(timeout: float | None = None) -> None:
+    """Wait for the child compiling the reference kernel, if any (a no-op once it ended); one
+    still running after ``timeout`` seconds (default :data:`WAIT_S`) is killed."""
+    if _child is None or _child.returncode is not None:
+        return
+    try:
+        _child.wait(WAIT_S if timeout is None else timeout)
+    except subprocess.TimeoutExpired:
+        _child.kill()
         _child.wait()
 
 
