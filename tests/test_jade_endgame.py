@@ -178,6 +178,9 @@ def test_reduction_and_local_phase_resume_bit_for_bit(small, tmp_path):
     ({"local_evals": -30}, "jade.local_evals must be an integer >= 0, got -30"),
     ({"local_step": 0}, "jade.local_step must be > 0, got 0"),
     ({"feasible_fit": -1}, "jade.feasible_fit must be an integer >= 0, got -1"),
+    ({"popsize": 6, "local_evals": 25},
+     "jade.local_evals = 25 leaves JADE less than one generation of the budget "
+     "ga.population x ga.generations = 36 evaluations (at most 24 with jade.popsize = 6)"),
 ])
 def test_a_bad_end_of_budget_key_is_one_line_naming_it(table, words):
     with pytest.raises(UserError) as err:

@@ -229,6 +229,8 @@ def experiment_from_dict(d: dict, source: str = "<dict>") -> Experiment:
                            resampling=fitness.resample != "never")
     if why:
         v.fail(why)
+    algorithm_settings = _settings_sections(v, d)
+    _check_local_phase(v, dict(algorithm_settings).get("jade"), ga)
     return Experiment(
         name=name, description=description, controllers=controllers, seeds=seeds,
         scenarios=scenarios, nominal=nominal, plant=plant, options=options,
@@ -241,10 +243,23 @@ def experiment_from_dict(d: dict, source: str = "<dict>") -> Experiment:
         validation=validation,
         nsga2=_nsga2(v, d.get("nsga2"), len(fitness.objective_names)),
         final_pick=_final_pick(v, d.get("final_pick"), fitness),
-        algorithm_settings=_settings_sections(v, d),
+        algorithm_settings=algorithm_settings,
         deploy=_deploy(v, d.get("deploy")),
         source=source,
     )
+
+
+def _check_local_phase(v: _V, jade, ga) -> None:
+    """JADE's local end phase must leave it a generation of its own after the initial
+    population: a larger ``local_evals`` would turn the whole run into the local search."""
+    if jade is None or not jade.local_evals:
+        return
+    total = ga.population * ga.generations
+    room = total - 2 * jade.popsize
+    if jade.local_evals > room:
+        v.fail(f"jade.local_evals = {jade.local_evals} leaves JADE less than one generation of "
+               f"the budget ga.population x ga.generations = {total} evaluations (at most "
+               f"{max(room, 0)} with jade.popsize = {jade.popsize})")
 
 
 def _settings_sections(v: _V, d: dict) -> tuple:
