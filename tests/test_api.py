@@ -112,6 +112,32 @@ def test_a_run_left_by_an_exception_has_its_last_generation_checkpointed(tmp_pat
     assert full.x.tolist() == resumed.x.tolist() and full.f == resumed.f
 
 
+def test_an_exit_error_does_not_hide_the_runs_own_and_every_exit_runs():
+    exits = []
+
+    class FailsAtExit(api.Callback):  # a checkpoint's last flush on a full disk, say
+        def on_exit(self):
+            exits.append("fails")
+            raise OSError("No space left on device")
+
+    class Counts(api.Callback):
+        def on_exit(self):
+            exits.append("counts")
+
+    class Stop(api.Callback):
+        def on_generation(self, runner, state):
+            raise KeyboardInterrupt
+
+    with api.Problem.from_experiment(_cfg(), "afsmc") as problem:
+        with pytest.raises(KeyboardInterrupt) as err:
+            api.minimize(problem, seed=5, callbacks=[FailsAtExit(), Counts(), Stop()])
+        assert "OSError: No space left on device" in err.value.__notes__[0]
+        assert exits == ["fails", "counts"]
+        with pytest.raises(OSError, match="No space"):  # a run that ends well: the exit's error
+            api.minimize(problem, seed=5, stop_after=0, callbacks=[FailsAtExit(), Counts()])
+    assert exits == ["fails", "counts"] * 2
+
+
 def test_a_checkpoint_of_another_run_is_refused(tmp_path):
     exp = _cfg()
     ck = tmp_path / "run.pkl"

@@ -155,16 +155,27 @@ def run_algorithm(algorithm, problem, seed: int, *, callbacks=(),
     RunState — ``finished`` is False only when ``stop_after`` stopped it early
     """
     try:
-        return _loop(algorithm, problem, seed, callbacks, stop_after)
-    finally:  # every callback's on_exit, even when one of them raises
-        errors = []
-        for cb in callbacks:
-            try:
-                getattr(cb, "on_exit", _nothing)()
-            except Exception as exc:
-                errors.append(exc)
-        if errors:
-            raise errors[0]
+        state = _loop(algorithm, problem, seed, callbacks, stop_after)
+    except BaseException as exc:  # the run's own error (or an interruption) is the one raised
+        error = _exit_all(callbacks)
+        if error is not None:
+            exc.add_note(f"and at the run's exit: {type(error).__name__}: {error}")
+        raise
+    error = _exit_all(callbacks)
+    if error is not None:
+        raise error
+    return state
+
+
+def _exit_all(callbacks) -> Exception | None:
+    """Every callback's ``on_exit``, even when one of them raises; the first error, if any."""
+    errors = []
+    for cb in callbacks:
+        try:
+            getattr(cb, "on_exit", _nothing)()
+        except Exception as exc:
+            errors.append(exc)
+    return errors[0] if errors else None
 
 
 def _nothing() -> None:
