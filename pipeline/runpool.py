@@ -13,7 +13,7 @@ generations; :class:`RunPool` runs whole runs on
 
 Every result comes back to the process that submitted it, which alone writes the tables (in
 the batch's order): a worker only computes, and writes nothing but its own run's checkpoint
-(atomically, :func:`pipeline.study.state.save_checkpoint`) and the files it hands to the
+(atomically, by a :class:`pipeline.study.state.CheckpointWriter`) and the files it hands to the
 writer (:func:`pipeline.tableset.encode_part`). Each run's numbers depend only on
 its own settings and seed, so the tables are the same, bit for bit, whatever runs beside it.
 """

@@ -5,8 +5,9 @@ One generation: tournament selection of ``population - elite`` parents, crossove
 probability ``cx_prob``, mutation with probability ``mut_prob`` (the operators of
 :mod:`.operators`), evaluation of the changed individuals as ONE batch, then the ``elite``
 best-ever individuals (the hall of fame) join the offspring unchanged. A checkpoint after every
-generation (:func:`pipeline.study.state.save_checkpoint`) holds the population, the generation,
-the hall of fame, the logbook, every evaluation so far and both RNG states.
+generation (written atomically in a thread of its own,
+:class:`pipeline.study.state.CheckpointWriter`) holds the population, the generation, the hall
+of fame, the logbook, every evaluation so far and both RNG states.
 
 With ``fitness.resample = 'generation'`` each generation meets new draws
 (:meth:`pipeline.study.problem.Problem.batch`): the elite is re-scored
