@@ -9,7 +9,7 @@ The limits shown are those of a waypoint path (stated or derived, experiments/RE
 a recorded trajectory, and the controller's command limits (cmd_v_max, cmd_omega_max) when on.
 
 example:
-  twmr path --config experiments/pioneer3dx.toml --scenario 0 --out path.png
+  twmr path --config experiments/custom_robot.toml --scenario 0 --out path.png
 """
 
 from __future__ import annotations
