@@ -11,7 +11,7 @@ DRAWS  ?= 200
 .PHONY: help install test test-all golden lint docs simulate tune robustness pareto report bench bench-tuners clean
 
 help:  ## list the targets
-	@grep -E '^[a-z-]+:.*##' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
+	@grep -E '^[a-z-]+:.*##' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-12s %s\n", $$1, $$2}'
 
 # The install ends by compiling the Numba kernels into their on-disk cache (progress shown), so
 # that the first `make tune` loads them instead of compiling; WARMUP=0 skips that step.

@@ -122,8 +122,8 @@ def headline_table(setup: Setup, thesis_runs: dict | None, tuned_metrics: dict |
             row[f"Table {table_no(ctrl)} gains here"] = thesis_runs[sc.name].metrics["rms_e_pos"]
         row[f"{tuned_label} here"] = (None if tuned_metrics is None
                                       else float(tuned_metrics[sc.name]["rms_e_pos"]))
-        row["peak |τ| needed, tuned [N m]"] = (None if tuned_metrics is None
-                                               else float(tuned_metrics[sc.name]["max_abs_tau"]))
+        row["peak commanded |τ|, tuned [N m]"] = (None if tuned_metrics is None
+                                                  else float(tuned_metrics[sc.name]["max_abs_tau"]))
         rows.append(row)
     return md_table(pd.DataFrame(rows))
 
