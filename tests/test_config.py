@@ -307,3 +307,8 @@ def test_config_diff_names_each_key_that_differs():
     assert config_diff({"a": 1}, {"a": 1, "final_pick": {"candidates": 4}}) == [
         "final_pick ((none) -> {'candidates': 4})"]
     assert config_diff({"scenarios": ["x" * 50]}, {"scenarios": ["y" * 50]}) == ["scenarios"]
+    # a stored config holds the membership's infinite ends as strings: not a difference
+    stored = {"m": [[float("-inf"), -0.3], [0.3, float("inf")]]}
+    assert config_diff({"m": [["-inf", -0.3], [0.3, "inf"]]}, stored) == []
+    changed = config_diff({"m": [["-inf", -0.3]]}, {"m": [[float("-inf"), -0.2]]})
+    assert [d.split(" ")[0] for d in changed] == ["m"]
