@@ -61,13 +61,15 @@ def provenance(config: dict | None = None, **extra) -> dict:
     return {"config": config, "git_commit": git_commit(), "versions": versions(), **extra}
 
 
-def _jsonable(obj):
+def jsonable(obj):
+    """``obj`` in the form a table's metadata stores it (JSON): arrays as lists, NumPy scalars
+    as Python ones, a non-finite float as its string (``'-inf'``), a path as its string."""
     if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
+        return {str(k): jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
+        return [jsonable(v) for v in obj]
     if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
+        return jsonable(obj.tolist())
     if isinstance(obj, (np.integer,)):
         return int(obj)
     if isinstance(obj, (np.floating,)):
@@ -167,7 +169,7 @@ def _arrow_table(df: pd.DataFrame, meta: dict) -> pa.Table:
                         if f.name in cols else f for f in table.schema],
                        metadata=table.schema.metadata)
     md = dict(schema.metadata or {})
-    md[META_KEY] = json.dumps(_jsonable(meta)).encode()
+    md[META_KEY] = json.dumps(jsonable(meta)).encode()
     return table.cast(schema).replace_schema_metadata(md)
 
 

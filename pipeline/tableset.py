@@ -43,7 +43,7 @@ import pandas as pd
 import pyarrow.parquet as pq
 
 from .errors import UserError
-from .storage import _fsync_dir, _jsonable, encode_table, read_meta
+from .storage import _fsync_dir, encode_table, jsonable, read_meta
 
 MANIFEST = "manifest.json"
 CURRENT = ".current"
@@ -226,7 +226,7 @@ class TableWriter:
         except OSError:
             previous = None
         manifest = {"format": FORMAT, "snapshot": number, "previous": previous,
-                    "meta": _jsonable(meta),
+                    "meta": jsonable(meta),
                     "tables": {t: {"rows": sum(p["rows"] for p in parts[t]),
                                    "parts": parts[t]} for t in self.tables}}
         _write_synced(snap / MANIFEST, json.dumps(manifest, indent=1).encode("utf-8"))

@@ -37,7 +37,7 @@ from .parallel import BatchEvaluator
 from .replay import metric_row, simulate_on, trajectory_frame
 from .resources import check_run_memory
 from .runpool import RunPool, StopWhenSet, split_jobs
-from .storage import provenance, remove_stale_temporaries
+from .storage import jsonable, provenance, remove_stale_temporaries
 from .study import final_pick, selection
 from .study.algorithms import get_algorithm
 from .study.loop import Callback, check_identity
@@ -198,7 +198,7 @@ def _check_folder(out_dir: Path, exp: Experiment, resume: bool, force: bool) -> 
         old = table_meta(out_dir)
         if old.get("config_hash") != exp.config_hash():
             cfg = old.get("config") or {}
-            diff = config_diff(cfg, exp.to_dict()) if cfg else []
+            diff = config_diff(cfg, jsonable(exp.to_dict())) if cfg else []  # as stored
             raise UserError(
                 f"{out_dir} holds the results of another configuration of '{exp.name}' "
                 f"(config {old.get('config_hash')}: controllers {cfg.get('controllers')}, "

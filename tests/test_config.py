@@ -20,6 +20,7 @@ from pipeline.config import (
     experiment_from_dict,
     load_experiment,
 )
+from pipeline.storage import jsonable
 from pipeline.study.algorithms import ALGORITHMS
 from pipeline.study.objective import base_scenarios
 from pipeline.uncertainty import DRAW_COLUMNS, draw_labels, draw_scenarios, draw_set
@@ -307,8 +308,10 @@ def test_config_diff_names_each_key_that_differs():
     assert config_diff({"a": 1}, {"a": 1, "final_pick": {"candidates": 4}}) == [
         "final_pick ((none) -> {'candidates': 4})"]
     assert config_diff({"scenarios": ["x" * 50]}, {"scenarios": ["y" * 50]}) == ["scenarios"]
-    # a stored config holds the membership's infinite ends as strings: not a difference
-    stored = {"m": [[float("-inf"), -0.3], [0.3, float("inf")]]}
-    assert config_diff({"m": [["-inf", -0.3], [0.3, "inf"]]}, stored) == []
-    changed = config_diff({"m": [["-inf", -0.3]]}, {"m": [[float("-inf"), -0.2]]})
-    assert [d.split(" ")[0] for d in changed] == ["m"]
+    # a config read back from a table's metadata against a fresh one in its stored form: the
+    # membership's infinite ends (strings in JSON) are no difference, a changed mass is
+    stored = json.loads(json.dumps(jsonable(base.to_dict())))
+    assert config_diff(stored, jsonable(base.to_dict())) == []
+    heavier = base.with_overrides(robot={"nominal": {"m": 5.0}})
+    assert [d.split(" ")[0] for d in config_diff(stored, jsonable(heavier.to_dict()))] == [
+        "robot.nominal.m", "robot.plant.m"]

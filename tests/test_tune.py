@@ -304,7 +304,9 @@ def test_a_different_config_does_not_silently_replace_results(tiny_run, tmp_path
         _tune(cfg, tmp_path, "--n-jobs", "1", "--seeds", "1")
     assert info.value.code == 2
     err = capsys.readouterr().err
-    assert "another configuration" in err and "which differs in: seeds ([1, 2] -> [1])" in err
+    # the seeds alone: a config read back from the tables is compared in its stored form
+    assert "another configuration" in err
+    assert "which differs in: seeds ([1, 2] -> [1])) would" in err
     _assert_tables_equal(ref, _read(tmp_path))          # untouched
     assert _tune(cfg, tmp_path, "--n-jobs", "1", "--seeds", "1", "--force") == 0
     assert set(_read(tmp_path)["runs"]["seed"]) == {1}

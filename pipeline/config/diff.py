@@ -3,8 +3,6 @@ tune refusing to replace the results of another configuration)."""
 
 from __future__ import annotations
 
-import math
-
 _MISSING = object()
 _SHORT = 40  # [characters] both values of a key are shown when each prints within this
 
@@ -13,22 +11,11 @@ def _show(v) -> str:
     return "(none)" if v is _MISSING else repr(v) if isinstance(v, str) else str(v)
 
 
-def _stored(v):
-    """``v`` as a config stored in a table's metadata holds it: JSON has no infinity or NaN, so
-    a non-finite float (the open ends of Table 4.1's membership triangles) is stored as its
-    string, ``'-inf'``."""
-    if isinstance(v, list):
-        return [_stored(x) for x in v]
-    if isinstance(v, float) and not math.isfinite(v):
-        return str(v)
-    return v
-
-
 def _walk(old, new, key: str, out: list) -> None:
     if isinstance(old, dict) and isinstance(new, dict):
         for k in list(old) + [k for k in new if k not in old]:
             _walk(old.get(k, _MISSING), new.get(k, _MISSING), f"{key}.{k}" if key else k, out)
-    elif _stored(old) != _stored(new):
+    elif old != new:
         a, b = _show(old), _show(new)
         out.append(f"{key} ({a} -> {b})" if max(len(a), len(b)) <= _SHORT else key)
 
