@@ -8,7 +8,7 @@ OUT    ?= results
 N_JOBS ?= 2
 DRAWS  ?= 200
 
-.PHONY: help install test test-all golden lint docs simulate tune robustness pareto report bench bench-tuners clean
+.PHONY: help install test test-all golden lint docs serve simulate tune robustness pareto report bench bench-tuners clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*##' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-12s %s\n", $$1, $$2}'
@@ -42,6 +42,9 @@ test-all: $(STAMP)  ## every test, the slow ones included
 # it hides the warnings that --strict counts, and the build then passes with broken links.
 docs: $(STAMP)  ## the documentation site from docs/ -> site/ (mkdocs build --strict)
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
+
+serve: $(STAMP)  ## the documentation site, live at http://127.0.0.1:8000 (mkdocs serve)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs serve
 
 simulate: $(STAMP)  ## one default AFSMC run (eight, q0 = 1 2 pi/2) -> results/simulate.parquet
 	$(BIN)/twmr simulate --controller afsmc --trajectory eight --q0 1 2 1.5707963267948966 \

@@ -254,11 +254,15 @@ def _quoted(x):
 
 def _header(doc: dict) -> str:
     runs = ", ".join(f"{c} {d['run_id']}" for c, d in doc["controllers"].items())
+    names = list(doc["controllers"])
+    # simulate refuses a file of several controllers without --controller: the hint says so
+    pick = (f" --controller {names[0]}" if len(names) == 1
+            else f"\n#   --controller {{{','.join(names)}}}")
     return (f"# twmr export (format {doc['twmr_export']}): the chosen gains of experiment "
             f"{doc['experiment']}\n# (config {doc['config_hash']}): {runs}. SI units (m, kg, s, "
             "rad, N m).\n# membership.sigmaN.{a,b,c}: the triangles of the rules NB..PB of "
             "sigma*_N; beta0.sigmaN: beta-hat(0)\n# of those rules. Replay: twmr simulate "
-            "--config EXPERIMENT.toml --gains-from THIS_FILE\n")
+            f"--config EXPERIMENT.toml --gains-from THIS_FILE{pick}\n")
 
 
 def render(doc: dict, fmt: str, node: str | None = None) -> str:

@@ -176,7 +176,10 @@ def staging_prefixes(folder: Path) -> tuple:
 def swap_folder(tmp: Path, out: Path) -> None:
     """Put the staged folder ``tmp`` in place of ``out``, each step one rename: ``out`` moves
     aside into a staging folder first, so that a crash leaves either the old or the new folder
-    in place (and :func:`clear_staging` removes what is left beside it)."""
+    in place (and :func:`clear_staging` removes what is left beside it). ``tmp`` is made
+    readable by all first (``tempfile.mkdtemp`` creates it 0700), as every other folder the
+    tools write is."""
+    os.chmod(tmp, 0o755)
     if out.exists():
         old = Path(tempfile.mkdtemp(prefix=staging_prefixes(out)[1], dir=out.parent))
         os.replace(out, old / out.name)

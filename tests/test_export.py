@@ -121,6 +121,28 @@ def test_exported_gains_replay_to_the_tables_bit_for_bit(tuned, tmp_path, capsys
                                       check_exact=True)
 
 
+def _replay_hint(path) -> str:
+    """The header's replay command, its comment lines joined."""
+    head = [x[1:].strip() for x in path.read_text().splitlines() if x.startswith("#")]
+    text = " ".join(head)
+    return text[text.index("Replay: ") + len("Replay: "):]
+
+
+@pytest.mark.parametrize("controllers", [["afsmc"], ["afsmc", "smc"]])
+def test_the_header_replay_command_runs_as_written(tuned, tmp_path, capsys, controllers):
+    cfg, folder, _, _ = tuned
+    out = _export(capsys, folder, "yaml", tmp_path / "gains.yaml", "--controller", *controllers)
+    hint = _replay_hint(out)
+    argv = hint.replace("EXPERIMENT.toml", str(cfg)).replace("THIS_FILE", str(out)).split()
+    assert argv[:2] == ["twmr", "simulate"]
+    if len(controllers) > 1:  # a choice to make: the hint lists it, one of them runs
+        assert argv[-1] == "{afsmc,smc}"
+        argv[-1] = "smc"
+    rc, stdout, err = _run([*argv[1:], "--scenario", "0"], capsys)
+    assert rc == 0, err
+    assert json.loads(stdout.splitlines()[0])["controller"] == controllers[-1]
+
+
 def test_a_results_folder_replays_one_scenario_on_its_own_experiment(tuned, capsys):
     _, folder, tables, _ = tuned
     run = _chosen(tables, "smc")

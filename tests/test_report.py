@@ -471,3 +471,8 @@ def test_a_report_of_unchanged_results_is_the_kept_build_and_any_change_rebuilds
     err = capsys.readouterr().err
     assert "reused" not in err and ", 0 simulated" in err
     assert len(list((results / "report_data" / "builds").iterdir())) == 1  # the newest only
+
+
+def test_the_report_folder_is_readable_by_others(built):
+    """It is built in a tempfile.mkdtemp folder (0700) and renamed into place."""
+    assert (built / "report").stat().st_mode & 0o777 == 0o755

@@ -126,7 +126,7 @@ def test_a_users_robot_is_reported_from_its_metadata_alone(tuned, own_report):
     for csv in (own_report / "tables").glob("*.csv"):
         cols = list(pd.read_csv(csv, nrows=0).columns)
         assert not [c for c in cols if c.startswith("thesis")], (csv.name, cols)
-    assert not (own_report / "data" / "thesis_gains_trajectories.parquet").exists()
+    assert not (own_report / "data").exists()  # not even empty: nothing of the thesis's
     assert "notes_d" not in {p.stem for p in (own_report / "tables").glob("*.csv")}
 
 

@@ -348,6 +348,24 @@ def test_a_fitness_axis_of_less_than_a_decade_below_the_cut_keeps_readable_ticks
     assert len(below) >= 2 and min(below) <= 3.2 and max(below) >= 8.0
 
 
+@pytest.mark.parametrize("vals", [[0.0705, 0.06, 0.0502],   # between 5 and 8 x 10^-2
+                                  [0.058, 0.055, 0.052],    # inside 5 to 6 x 10^-2
+                                  [0.9, 0.6, 0.45]])        # no 2, 3 or 5 twice
+def test_a_fitness_axis_within_a_small_factor_labels_at_least_two_ticks(tmp_path, monkeypatch,
+                                                                        vals):
+    """A custom robot's fitness can span 0.05 to 0.07: a log axis with one or no labelled
+    tick cannot be read, so every multiple of the decade, or round values, get labels."""
+    rows = [("rms", 1, g, v, False) for g, v in enumerate(vals)]
+    figs = _saved(monkeypatch, fitness_figures)
+    fitness_figures.convergence(_gens(rows), tmp_path / "c.png")
+    ax = figs[0].axes[0]
+    lo, hi = ax.get_ylim()
+    ticks = [(t, lab.get_text()) for t, lab in zip(ax.get_yticks(), ax.get_yticklabels(),
+                                                     strict=True) if lab.get_text()]
+    assert len(ticks) >= 2
+    assert all(lo <= t <= hi and float(text) == pytest.approx(t) for t, text in ticks)
+
+
 def test_the_runs_are_drawn_over_the_reference_each_with_its_own_dashes(tmp_path, monkeypatch):
     """A run that tracks the reference stays visible: the reference is a band under the runs,
     and two runs that lie on each other differ in their dashes."""
@@ -439,3 +457,11 @@ def test_the_diverged_counts_sit_under_a_robustness_axis(tmp_path, monkeypatch):
     assert len(counts) == 4
     bottom = ax.get_window_extent(renderer).y0
     assert all(c.get_window_extent(renderer).y1 <= bottom + 0.5 for c in counts)
+
+
+@pytest.mark.parametrize(("share", "text"), [(0.0, "0%"), (13 / 9300, "0.1%"), (0.37, "37%"),
+                                             (0.994, "99.4%"), (1.0, "100%")])
+def test_a_saturated_share_never_reads_0_or_100_unless_it_is(share, text):
+    from pipeline.report.sections.feasibility import share_text
+
+    assert share_text(share) == text

@@ -6,11 +6,13 @@ robustness.parquet tables and results/tuners (which `make report` produces first
 experiment, shown first, is --config's when given, else `thesis` when present, else the first
 folder. Writes into --out: README.md (the sections: setup, tuning, tracking, controllers,
 feasibility, reproduction notes where the thesis applies, figures, robustness, tuners, the real
-robot), tables/*.csv (every table the page shows) and figures/*.png. The simulations the report
-shows are stored in --results/report_data and read back while the results do not change, and
-so is the finished report: a report of results, code and libraries that have not changed since
-the last build is that build, copied into --out in seconds (--no-store: keep nothing, reuse
-nothing).
+robot), tables/*.csv (every table the page shows), figures/*.png, headline.md (the headline
+table, to paste into a top-level README; its link assumes --out report) and, on the thesis's
+robot, data/thesis_gains_trajectories.parquet (the thesis's gains simulated). The simulations
+the report shows are stored in --results/report_data and read back while the results do not
+change, and so is the finished report: a report of results, code and libraries that have not
+changed since the last build is that build, copied into --out in seconds (--no-store: keep
+nothing, reuse nothing).
 
 The report tunes nothing unless asked: with --tune and --config, a main experiment that has no
 results under --results is tuned into --results first.

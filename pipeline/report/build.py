@@ -151,7 +151,6 @@ def _chosen_runs(result_sets: list[ResultSet], runs: pd.DataFrame) -> dict:
 
 def _write(results: Path, out: Path, log, main: str | None, sims):
     (out / "figures").mkdir(parents=True)
-    (out / "data").mkdir()
     result_sets = [load_results(p) for p in find_result_sets(results)]
     first, ctrl = primary(result_sets, main)
     if first is not None:  # the main experiment first in every table and figure
@@ -169,6 +168,7 @@ def _write(results: Path, out: Path, log, main: str | None, sims):
         thesis_af = sims.simulate_set("afsmc", THESIS_GAINS["afsmc"], setup)
         thesis_smc = sims.simulate_set("smc", THESIS_GAINS["smc"], setup)
         thesis_main = thesis_af if ctrl == "afsmc" else thesis_smc
+        (out / "data").mkdir()
         pd.concat([log_frame(thesis_af, "Table 5.2 afsmc"),
                    log_frame(thesis_smc, "Table 5.1 smc")], ignore_index=True).to_parquet(
             out / "data" / "thesis_gains_trajectories.parquet")

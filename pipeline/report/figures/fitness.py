@@ -82,8 +82,12 @@ def _log_ticks(ax, lo: float, top: float, band: float | None = None) -> None:
     labels = [f"$10^{{{int(round(np.log10(t)))}}}$" for t in major]
     if len(major) < 2:  # less than a decade below the cut: 2, 3 and 5 times a decade too
         extra = [t for t in minor if round(t / 10.0 ** np.floor(np.log10(t))) in (2, 3, 5)]
+        if len(major) + len(extra) < 2:  # within a factor of about 2: every multiple
+            extra = list(minor)
         minor = [t for t in minor if t not in extra]
         major = sorted(major + extra)
+        if len(major) < 2:  # narrower still (0.052 to 0.058): evenly spaced round values
+            major = [t for t in MaxNLocator(nbins=4).tick_values(lo, brk) if lo <= t < brk]
         labels = [f"{t:g}" for t in major]
     extra, extra_labels = ([band], ["diverged"]) if band is not None else ([], [])
     ax.yaxis.set_major_locator(FixedLocator(major + extra))

@@ -7,8 +7,18 @@ from dataclasses import replace
 
 import pandas as pd
 
+from ..figures.robustness import percent_label
 from ..markdown import Part, Section, fmt
 from ..results import Setup
+
+
+def share_text(share: float) -> str:
+    """A share of samples as a percentage: whole percent, except that a share strictly
+    between 0 and 1 never reads '0%' or '100%' (13 of 9,300 samples: '0.1%')."""
+    pct = 100.0 * share
+    if pct in (0.0, 100.0) or 1.0 <= pct <= 99.0:
+        return f"{pct:.0f}%"
+    return f"{percent_label(pct)}%"
 
 
 def section_feasibility(setup: Setup, sets: list[tuple[str, str, object]],
@@ -45,7 +55,8 @@ def section_feasibility(setup: Setup, sets: list[tuple[str, str, object]],
     txt = (f"Table 3.1 limits each wheel to τ_max = {tau_max:g} N m (4 A through the gear); the "
            f"thesis reports no torque. " if thesis else
            f"The experiment's robot limits each wheel to τ_max = {tau_max:g} N m. ")
-    txt += f"{nfeas} of the {len(df)} runs below stay within τ_max. "
+    txt += (f"{nfeas} of the {len(df)} simulations below (gain sets × scenarios) stay "
+            f"within τ_max. ")
     if len(t52):
         txt += (f"The Table 5.2 gains ask for {fmt(t52.min())}–{fmt(t52.max())} × τ_max on "
                 f"these scenarios")
@@ -65,7 +76,7 @@ def section_feasibility(setup: Setup, sets: list[tuple[str, str, object]],
 
     def cell(v, d, lim, sh):
         text = fmt(v) + (" (div.)" if d else "")
-        return text + (f" ({sh:.0%} sat.)" if lim and not d else "")
+        return text + (f" ({share_text(sh)} sat.)" if lim and not d else "")
 
     cells = df.assign(cell=[cell(*a) for a in zip(df["peak |τ| [N m]"], df["diverged"],
                                                   df["plant limits τ"], df["saturated share"],
