@@ -112,9 +112,27 @@ def output_folder(path: str | os.PathLike, flag: str) -> Path:
     return path
 
 
-def replaced_folder(path: str | os.PathLike, flag: str, keep: Path) -> Path:
+# What a report folder holds (pipeline.report.build), and how its README.md begins: a folder
+# with anything else in it is not a report, and replacing it would delete that.
+REPORT_ENTRIES = frozenset({"README.md", "headline.md", "figures", "tables", "data"})
+REPORT_HEADING = "# twmr report"
+
+
+def _first_line(path: Path) -> str:
+    try:
+        with open(path, encoding="utf-8", errors="replace") as fh:
+            return fh.readline()
+    except OSError:
+        return ""
+
+
+def replaced_folder(path: str | os.PathLike, flag: str, keep: Path,
+                    entries: frozenset = REPORT_ENTRIES) -> Path:
     """The folder a command replaces as a whole (a report), refused when replacing it would
-    delete ``keep`` (the results it reads) or a table set.
+    delete ``keep`` (the results it reads), a table set, or anything but an earlier output of
+    the command (a folder holding only ``entries``), and when it is the working folder or one
+    above it (which a rename cannot move). Checked before any work, so that a refusal costs
+    nothing.
 
     Raises
     ------
@@ -125,6 +143,19 @@ def replaced_folder(path: str | os.PathLike, flag: str, keep: Path) -> Path:
     if inside or has_tables(path) or (path / SNAPSHOTS).exists():
         raise UserError(f"{flag} {path}: holds tune results ({keep if inside else path}), "
                         "which replacing it would delete: give another folder")
+    if Path.cwd().resolve().is_relative_to(path.resolve()):
+        raise UserError(f"{flag} {path}: is the working folder or holds it; the report "
+                        "replaces its folder as a whole: give a folder of its own")
+    others = sorted(p.name for p in path.iterdir() if p.name not in entries) \
+        if path.is_dir() else []
+    readme = path / "README.md"
+    if not others and readme.is_file() and not _first_line(readme).startswith(REPORT_HEADING):
+        others = ["a README.md"]
+    if others:
+        shown = ", ".join(others[:3]) + (", ..." if len(others) > 3 else "")
+        raise UserError(f"{flag} {path}: holds {shown}, which is not a report; the report "
+                        "replaces its folder as a whole: give a new or empty folder, or an "
+                        "earlier report's")
     return path
 
 
@@ -182,7 +213,11 @@ def swap_folder(tmp: Path, out: Path) -> None:
     os.chmod(tmp, 0o755)
     if out.exists():
         old = Path(tempfile.mkdtemp(prefix=staging_prefixes(out)[1], dir=out.parent))
-        os.replace(out, old / out.name)
+        try:
+            os.replace(out, old / out.name)
+        except OSError:  # nothing moved: leave no empty staging folder beside ``out``
+            shutil.rmtree(old, ignore_errors=True)
+            raise
         os.replace(tmp, out)
         shutil.rmtree(old, ignore_errors=True)
     else:

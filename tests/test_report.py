@@ -476,3 +476,44 @@ def test_a_report_of_unchanged_results_is_the_kept_build_and_any_change_rebuilds
 def test_the_report_folder_is_readable_by_others(built):
     """It is built in a tempfile.mkdtemp folder (0700) and renamed into place."""
     assert (built / "report").stat().st_mode & 0o777 == 0o755
+
+
+@pytest.mark.parametrize("holds", [{".git/HEAD": "ref\n", "main.py": "code\n"},
+                                   {"README.md": "# my project\n"},
+                                   {"figures/a.png": "x", "notes.txt": "keep me\n"}])
+def test_a_report_never_replaces_a_folder_that_is_not_a_report(built, tmp_path, capsys, holds,
+                                                                monkeypatch):
+    """The report replaces its --out as a whole: a folder of the user's own is refused, in one
+    line and before any work, and keeps every file."""
+    out = tmp_path / "mine"
+    for name, text in holds.items():
+        (out / name).parent.mkdir(parents=True, exist_ok=True)
+        (out / name).write_text(text)
+    monkeypatch.setattr("pipeline.report_data.make_report",
+                        lambda *a, **k: pytest.fail("the report was built"))
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["report", "--results", str(built / "results"), "--out", str(out),
+                  "--no-store"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert "not a report" in err and len(err.splitlines()) == 1
+    assert {str(p.relative_to(out)) for p in out.rglob("*") if p.is_file()} == set(holds)
+    assert all((out / n).read_text() == t for n, t in holds.items())
+
+
+def test_a_report_into_the_working_folder_is_refused_before_any_work(built, tmp_path, capsys,
+                                                                     monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["report", "--results", str(built / "results"), "--out", "."])
+    assert exc.value.code == 2
+    assert "working folder" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_earlier_report_is_recognised_by_its_title():
+    from pipeline.report.sections.overview import OWN_ROBOT_TITLE, TITLE
+    from pipeline.writer import REPORT_HEADING
+
+    assert f"# {TITLE}".startswith(REPORT_HEADING)
+    assert f"# {OWN_ROBOT_TITLE}".startswith(REPORT_HEADING)
