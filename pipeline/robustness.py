@@ -521,3 +521,35 @@ def _gains_meta(runs: pd.DataFrame) -> dict:
         out[str(r.run_id)] = {"controller": r.controller,
                               "genes": [float(r[g]) for g in GENE_NAMES[r.controller]]}
     return out
+
+
+def stale_reason(path: str | Path) -> str | None:
+    """Why the robustness table at ``path`` no longer describes the runs of the results folder
+    it sits in (their tune ran again since, or went on with --resume), or None when it does:
+    every run it scored still holds the gains it scored (bit for bit, from the table's
+    metadata), and each controller's chosen run is among them. A table without the gains in
+    its metadata, or a folder whose runs cannot be read, is left to the code that reads it."""
+    import json
+
+    import pyarrow.parquet as pq
+
+    path = Path(path)
+    try:
+        meta = json.loads((pq.read_schema(path).metadata or {}).get(b"twmr", b"{}"))
+        runs = read_tables(path.parent, ("runs",))["runs"].set_index("run_id")
+    except Exception:  # noqa: BLE001 - unreadable: the section that reads it says so
+        return None
+    gains = (meta.get("robustness") or {}).get("gains")
+    if not gains:
+        return None
+    for rid, g in gains.items():
+        if rid not in runs.index:
+            return f"it scored run {rid}, which the runs table no longer holds"
+        now = [float(runs.at[rid, n]) for n in GENE_NAMES[g["controller"]]]
+        if now != [float(x) for x in g["genes"]]:
+            return f"the gains of run {rid} changed since it was computed"
+    for c, sub in runs.groupby("controller", sort=False):
+        picked = sub.index[sub["chosen"].astype(bool)]
+        if len(picked) and picked[0] not in gains:
+            return f"{c}'s chosen run, {picked[0]}, is not among the runs it scored"
+    return None

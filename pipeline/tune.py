@@ -205,6 +205,14 @@ def _check_folder(out_dir: Path, exp: Experiment, resume: bool, force: bool) -> 
                 f"seeds {cfg.get('seeds')}); this one (config {exp.config_hash()}"
                 + (f", which differs in: {', '.join(diff)}" if diff else "") + ") would "
                 "replace them: give another --out, or --force to replace them")
+        if not resume:
+            # Tuning again from the start would commit each new run over the set: a stop
+            # half-way would leave fewer runs than the folder holds now.
+            done = pd.read_parquet(out_dir / "runs.parquet", columns=["finished"])["finished"]
+            raise UserError(
+                f"{out_dir} already holds this configuration's results ({int(done.sum())} of "
+                f"{len(done)} runs finished): --resume continues them (it does nothing when "
+                "every run is finished), --force tunes them again from the start")
     ckpt = out_dir / "checkpoints"
     if resume and not (ckpt.is_dir() and any(ckpt.glob("*.pkl"))):
         print(f"twmr tune: --resume: no checkpoints in {ckpt}; starting every run afresh",

@@ -88,7 +88,9 @@ def test_a_plain_folder_as_current_is_named_and_resume_repairs_it(tiny, tmp_path
     assert f"{folder / '.current'} was a plain folder" in capsys.readouterr().err
     assert (folder / ".current").is_symlink()
     _assert_tables_equal(tiny[2], _read(folder.parent))
-    assert _tune(cfg, folder.parent, "--n-jobs", "1") == 0        # then a fresh tune
+    with pytest.raises(SystemExit) as exc:  # a fresh tune over finished results: refused
+        _tune(cfg, folder.parent, "--n-jobs", "1")
+    assert exc.value.code == 2 and "already holds" in capsys.readouterr().err
     assert _tune(cfg, folder.parent, "--force", "--n-jobs", "1") == 0
     _assert_tables_equal(tiny[2], _read(folder.parent))
 
@@ -441,7 +443,7 @@ cli.main(sys.argv[1:])
 def test_a_killed_reports_staging_is_cleared_by_the_next(tiny, tmp_path):
     out = tmp_path / "kp_1"
     out.mkdir()
-    (out / "README.md").write_text("old report\n")
+    (out / "README.md").write_text("# twmr report: an old one\n")
     argv = ["report", "--results", str(tiny[1].parent), "--out", str(out), "--no-tune"]
     left = []
     for _ in range(2):  # the second killed run clears the first one's staging, leaves its own
@@ -451,14 +453,14 @@ def test_a_killed_reports_staging_is_cleared_by_the_next(tiny, tmp_path):
         left.append(list(tmp_path.glob(".kp_1.tmp-*")))
         assert len(left[-1]) == 1 and (left[-1][0] / "partial.md").exists()
     assert left[0] != left[1]
-    assert (out / "README.md").read_text() == "old report\n"
+    assert (out / "README.md").read_text() == "# twmr report: an old one\n"
     (tmp_path / ".kp_1.old-abcd1234").mkdir()  # a kill inside the swap
     from pipeline.report.build import build_report
     from pipeline.report_data import Simulations
 
     build_report(tiny[1].parent, out, log=lambda s: None, sims=Simulations(None))
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".kp_1")] == []
-    assert "old report" not in (out / "README.md").read_text()
+    assert "an old one" not in (out / "README.md").read_text()
 
 
 def test_a_report_over_its_results_is_refused(tiny, tmp_path, capsys):
@@ -572,6 +574,6 @@ def test_report_killed_at_random_times_leaves_the_old_or_the_new_report(tiny, tm
         (out / "README.md").write_text("old report\n")
         killed = _killed_until_done(argv, rng, lo=1.0, hi=20.0)
         assert {p.name: p.read_bytes() for p in sorted((out / "tables").glob("*.csv"))} == ref
-        assert "old report" not in (out / "README.md").read_text()
+        assert "an old one" not in (out / "README.md").read_text()
         assert not [p for p in tmp_path.iterdir() if p.name.startswith(".rep.")
                     and p.name != ".rep.lock.json"], killed  # a killed holder's record stays

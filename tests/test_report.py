@@ -517,3 +517,30 @@ def test_an_earlier_report_is_recognised_by_its_title():
 
     assert f"# {TITLE}".startswith(REPORT_HEADING)
     assert f"# {OWN_ROBOT_TITLE}".startswith(REPORT_HEADING)
+
+
+def test_a_robustness_table_of_other_gains_is_left_out_and_named(tiny_robust_report, tmp_path):
+    """A tune run again (or resumed) after `twmr robustness` leaves a table of gains the runs
+    no longer hold: the report says so instead of showing it as theirs."""
+    import json
+
+    import pyarrow.parquet as pq
+
+    from pipeline.report.sections.robustness import section_robustness
+    from pipeline.robustness import stale_reason
+
+    results = tmp_path / "results"
+    shutil.copytree(tiny_robust_report[0] / "results", results)
+    path = results / "tiny" / "robustness.parquet"
+    assert stale_reason(path) is None
+    current = section_robustness(results, tmp_path / "a").text
+    assert "out of date" not in current and "### Experiment `tiny`" in current
+    table = pq.read_table(path)
+    meta = json.loads(table.schema.metadata[b"twmr"])
+    rid = next(iter(meta["robustness"]["gains"]))
+    meta["robustness"]["gains"][rid]["genes"][0] += 1.0  # what another tune's gains look like
+    pq.write_table(table.replace_schema_metadata({b"twmr": json.dumps(meta).encode()}), path)
+    assert stale_reason(path) == f"the gains of run {rid} changed since it was computed"
+    text = section_robustness(results, tmp_path / "b").text
+    assert "### Experiment `tiny` (out of date)" in text and f"run {rid}" in text
+    assert "twmr robustness --results" in text and "success" not in text.lower()

@@ -31,7 +31,10 @@ one atomic rename, so a reader sees all the tables of the same runs, never a mix
 JSON) holds the fully defaulted config, its hash, the operator settings, the project version,
 the git commit and the package versions.
 One process at a time may write OUT/<experiment>/: another one is refused, naming it (--wait:
-wait for it). A damaged table set is refused; --resume rebuilds it from the checkpoints. At the
+wait for it). Results already in OUT/<experiment>/ are never replaced unasked: those of another
+configuration, or this one's (tuning them again would gain nothing: --resume continues them,
+--force tunes from the start). A damaged table set is refused; --resume rebuilds it from the
+checkpoints. At the
 end a summary prints the best fitness per controller (median and best over the seeds), the
 fitness of the thesis's own gains on the same scenarios, and the best gains (with
 [final_pick]: each controller's chosen run and its gains).
@@ -83,8 +86,8 @@ def add_arguments(p):
     p.add_argument("--no-progress", action="store_true",
                    help="no progress bar (it is off anyway when stderr is not a terminal)")
     p.add_argument("--force", action="store_true",
-                   help="replace results that another configuration of this experiment wrote "
-                        "in --out (refused by default)")
+                   help="tune from the start over the results already in --out, this "
+                        "configuration's or another's (refused by default)")
     p.add_argument("--wait", action="store_true",
                    help="when another twmr process is writing OUT/<experiment>/, wait for it "
                         "to end (default: fail at once, naming it)")

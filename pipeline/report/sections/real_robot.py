@@ -21,7 +21,7 @@ from twmr_core.metrics import METRIC_NAMES
 from twmr_core.params import GENE_NAMES
 
 from ...config import experiment_from_dict
-from ...robustness import OUT_FILE, SUCCESS_TOL, condition_label, summarize
+from ...robustness import OUT_FILE, SUCCESS_TOL, condition_label, stale_reason, summarize
 from ...study import selection
 from ...study.objective import fitness_scenarios, nominal_scenarios, violation
 from ...tableset import read_tables, table_meta
@@ -108,7 +108,7 @@ def _points(exp, runs: pd.DataFrame, pareto: pd.DataFrame, *, sims) -> pd.DataFr
 
 
 def _robustness_table(path: Path, chosen: pd.DataFrame) -> pd.DataFrame | None:
-    if not path.exists():
+    if not path.exists() or stale_reason(path) is not None:  # the robustness section says why
         return None
     table = pd.read_parquet(path)
     table = table[table.run_id.isin(set(chosen.run_id))].assign(is_best=True)

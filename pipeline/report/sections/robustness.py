@@ -31,7 +31,14 @@ import pandas as pd
 from twmr_core import RobotParams
 
 from ...config import experiment_from_dict
-from ...robustness import OUT_FILE, SUCCESS_TOL, load_picks, summarize, without_noise
+from ...robustness import (
+    OUT_FILE,
+    SUCCESS_TOL,
+    load_picks,
+    stale_reason,
+    summarize,
+    without_noise,
+)
 from ...study import final_pick
 from ...tables import scenario_label
 from ..figures.robustness import CONDITION_LABELS, boxes, success_bars
@@ -314,6 +321,14 @@ def section_robustness(results_dir: str | Path, out_dir: str | Path) -> Part:
     if not paths:
         return Part("No robustness results: run `twmr robustness --results "
                     "results/<experiment>` to add this section.\n")
-    parts = [experiment_section(p, out_dir) for p in paths]
+    parts = []
+    for p in paths:
+        reason = stale_reason(p)
+        if reason is None:
+            parts.append(experiment_section(p, out_dir))
+        else:  # another tune's robustness shown as this one's would be a silent error
+            parts.append(Part(f"### Experiment `{p.parent.name}` (out of date)\n\n`{p}` is out "
+                              f"of date: {reason}. It is left out; run `twmr robustness "
+                              f"--results {p.parent}` again to add it.\n"))
     return Part("\n".join(p.text for p in parts), tuple(f for p in parts for f in p.figures),
                 {k: v for p in parts for k, v in p.tables.items()})
