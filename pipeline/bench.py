@@ -426,12 +426,17 @@ def run(args) -> int:
     from pipeline.parallel import BatchEvaluator
     from pipeline.storage import provenance, write_table
     from pipeline.study.objective import fitness_scenarios
+    from pipeline.writer import output_folder
     from twmr_core import THESIS_SCENARIOS, Scenario, pack_scenarios
     from twmr_core.kernels import fast
 
     if args.repeats < 1:
         raise UserError(f"--repeats must be >= 1, got {args.repeats}")
-    out = Path(args.out)
+    # refused before the minutes of measuring, not after
+    out = output_folder(args.out, "--out")
+    near = next(p for p in (out, *out.parents) if p.exists())
+    if not near.is_dir() or not os.access(near, os.W_OK | os.X_OK):
+        raise UserError(f"--out {out}: no permission to write in {near}")
     exp = _experiment(args.config)
     nominal, options = exp.nominal, exp.options
     packed = pack_scenarios(fitness_scenarios(exp), nominal)

@@ -48,7 +48,7 @@ from .lock import HOLDER_FILE, LOCK_FILE, holder
 from .storage import atomic_path
 from .study import selection
 from .tables import run_id
-from .tableset import table_meta
+from .tableset import has_tables, table_meta
 from .writer import experiment_folder, refuse_snapshot
 
 __all__ = ["DEFAULT_NODE", "FORMATS", "FORMAT_VERSION", "GainSet", "check_out",
@@ -313,6 +313,9 @@ def check_out(out: str | os.PathLike, fmt: str) -> Path:
     UserError — one line naming --out
     """
     path = refuse_snapshot(out, "--out")
+    if has_tables(path.parent):  # manifest.json and the tables are the tune's to write
+        raise UserError(f"--out {out}: inside the results folder {path.parent}, whose files "
+                        "the tune writes: give a path outside it")
     if path.is_dir():
         raise UserError(f"--out {out}: a folder; give a file name such as "
                         f"{Path(out) / ('gains' + SUFFIXES[fmt][0])}")

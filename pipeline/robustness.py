@@ -548,7 +548,7 @@ def stale_reason(path: str | Path) -> str | None:
         now = [float(runs.at[rid, n]) for n in GENE_NAMES[g["controller"]]]
         if now != [float(x) for x in g["genes"]]:
             return f"the gains of run {rid} changed since it was computed"
-    for c, sub in runs.groupby("controller", sort=False):
+    for c, sub in runs.groupby("controller", sort=False) if "chosen" in runs else ():
         picked = sub.index[sub["chosen"].astype(bool)]
         if len(picked) and picked[0] not in gains:
             return f"{c}'s chosen run, {picked[0]}, is not among the runs it scored"

@@ -31,13 +31,13 @@ from twmr_core.params import DEFAULT_GAINS, GENE_NAMES, thesis_robot
 
 from .api import Checkpoint, Problem, Progress, minimize
 from .backends import check_execution
-from .config import Experiment, config_diff
+from .config import Experiment
 from .errors import UserError
 from .parallel import BatchEvaluator
 from .replay import metric_row, simulate_on, trajectory_frame
 from .resources import check_run_memory
 from .runpool import RunPool, StopWhenSet, split_jobs
-from .storage import jsonable, provenance, remove_stale_temporaries
+from .storage import provenance, remove_stale_temporaries
 from .study import final_pick, selection
 from .study.algorithms import get_algorithm
 from .study.loop import Callback, check_identity
@@ -64,16 +64,12 @@ from .tables import (
     with_dtypes,
 )
 from .tableset import (
-    TableSetError,
     TableWriter,
     encode_parts,
-    has_tables,
     remove_old_snapshots,
     repair_current,
-    table_meta,
-    validate,
 )
-from .writer import refuse_snapshot, writing
+from .writer import check_tune_folder, refuse_snapshot, writing
 
 # --------------------------------------------------------------------------------------------
 # The batch
@@ -177,48 +173,6 @@ def _assemble(parts: list, names) -> dict:
     return {name: pd.concat([p[name] for p in parts], ignore_index=True) for name in names}
 
 
-def _check_folder(out_dir: Path, exp: Experiment, resume: bool, force: bool) -> None:
-    """Before any run (under the folder's lock): refuse to replace another configuration's
-    results, and on --resume say what will happen to a damaged table set or a missing
-    checkpoint folder."""
-    intact = False
-    if has_tables(out_dir):
-        try:
-            validate(out_dir, TABLES)
-            intact = True
-        except TableSetError as exc:
-            if not resume and not force:
-                hint = ("; give --resume to rebuild the tables from the checkpoints"
-                        if "--resume" not in str(exc) else "")
-                raise UserError(f"{exc}{hint}, or --force to start again") from None
-            print(f"twmr tune: {exc}; " + ("the tables are rebuilt from the checkpoints"
-                                           if resume else "--force: they are replaced"),
-                  file=sys.stderr)
-    if intact and (out_dir / "runs.parquet").exists() and not force:
-        old = table_meta(out_dir)
-        if old.get("config_hash") != exp.config_hash():
-            cfg = old.get("config") or {}
-            diff = config_diff(cfg, jsonable(exp.to_dict())) if cfg else []  # as stored
-            raise UserError(
-                f"{out_dir} holds the results of another configuration of '{exp.name}' "
-                f"(config {old.get('config_hash')}: controllers {cfg.get('controllers')}, "
-                f"seeds {cfg.get('seeds')}); this one (config {exp.config_hash()}"
-                + (f", which differs in: {', '.join(diff)}" if diff else "") + ") would "
-                "replace them: give another --out, or --force to replace them")
-        if not resume:
-            # Tuning again from the start would commit each new run over the set: a stop
-            # half-way would leave fewer runs than the folder holds now.
-            done = pd.read_parquet(out_dir / "runs.parquet", columns=["finished"])["finished"]
-            raise UserError(
-                f"{out_dir} already holds this configuration's results ({int(done.sum())} of "
-                f"{len(done)} runs finished): --resume continues them (it does nothing when "
-                "every run is finished), --force tunes them again from the start")
-    ckpt = out_dir / "checkpoints"
-    if resume and not (ckpt.is_dir() and any(ckpt.glob("*.pkl"))):
-        print(f"twmr tune: --resume: no checkpoints in {ckpt}; starting every run afresh",
-              file=sys.stderr)
-
-
 def reference_fitness(exp: Experiment, controller: str, evaluator) -> tuple[float, bool]:
     """Fitness of the thesis's own gains (Table 5.2 AFSMC, 5.1 SMC; Kanayama: the textbook
     start of DEFAULT_GAINS) on the experiment's fitness scenarios
@@ -295,7 +249,7 @@ def tune_experiment(exp: Experiment, out: str | Path = "results", *, n_jobs: int
         if repaired:
             print(f"twmr tune: {repaired}", file=sys.stderr)
         remove_old_snapshots(out_dir)
-        _check_folder(out_dir, exp, resume, force)
+        check_tune_folder(out_dir, exp, resume, force)
         return _tune_runs(exp, out_dir, algorithm, t0, n_jobs=n_jobs, backend=backend,
                           scheduler=scheduler, resume=resume, stop_after=stop_after,
                           progress=progress)

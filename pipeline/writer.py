@@ -18,6 +18,9 @@ report): where it may write, the lock it holds meanwhile, and the leftovers it c
   A report's staging folders are cleared by :func:`clear_staging`.
 - Files are written by an atomic rename (:func:`pipeline.storage.atomic_path`) or by the
   table set's transaction, so a kill leaves the old file or the new one.
+- **Nothing replaced unasked.** A report replaces only an earlier report
+  (:func:`replaced_folder`); a tune replaces no results already in its folder, another
+  configuration's or its own, without ``--force`` (:func:`check_tune_folder`).
 """
 
 from __future__ import annotations
@@ -237,3 +240,52 @@ def clear_staging(folder: str | os.PathLike) -> int:
             shutil.rmtree(p, ignore_errors=True)
             n += 1
     return n
+
+
+def check_tune_folder(out_dir: Path, exp, resume: bool, force: bool) -> None:
+    """Before any run (under the folder's lock): refuse to replace another configuration's
+    results, and on --resume say what will happen to a damaged table set or a missing
+    checkpoint folder."""
+    import sys
+
+    import pandas as pd
+
+    from .config import config_diff
+    from .storage import jsonable
+    from .tables import TABLES
+    from .tableset import TableSetError, table_meta, validate
+
+    intact = False
+    if has_tables(out_dir):
+        try:
+            validate(out_dir, TABLES)
+            intact = True
+        except TableSetError as exc:
+            if not resume and not force:
+                hint = ("; give --resume to rebuild the tables from the checkpoints"
+                        if "--resume" not in str(exc) else "")
+                raise UserError(f"{exc}{hint}, or --force to start again") from None
+            print(f"twmr tune: {exc}; " + ("the tables are rebuilt from the checkpoints"
+                                           if resume else "--force: they are replaced"),
+                  file=sys.stderr)
+    if intact and (out_dir / "runs.parquet").exists() and not force:
+        old = table_meta(out_dir)
+        if old.get("config_hash") != exp.config_hash():
+            cfg = old.get("config") or {}
+            diff = config_diff(cfg, jsonable(exp.to_dict())) if cfg else []  # as stored
+            raise UserError(
+                f"{out_dir} holds the results of another configuration of '{exp.name}' "
+                f"(config {old.get('config_hash')}: controllers {cfg.get('controllers')}, "
+                f"seeds {cfg.get('seeds')}); this one (config {exp.config_hash()}"
+                + (f", which differs in: {', '.join(diff)}" if diff else "") + ") would "
+                "replace them: give another --out, or --force to replace them")
+        if not resume:  # tuning from the start commits each new run over the set: a stop
+            done = pd.read_parquet(out_dir / "runs.parquet", columns=["finished"]).finished
+            raise UserError(  # half-way would leave fewer runs than the folder holds now
+                f"{out_dir} already holds this configuration's results ({int(done.sum())} of "
+                f"{len(done)} runs finished): --resume continues them (it does nothing when "
+                "every run is finished), --force tunes them again from the start")
+    ckpt = out_dir / "checkpoints"
+    if resume and not (ckpt.is_dir() and any(ckpt.glob("*.pkl"))):
+        print(f"twmr tune: --resume: no checkpoints in {ckpt}; starting every run afresh",
+              file=sys.stderr)

@@ -99,3 +99,14 @@ def test_the_program_ends_with_its_status_output_flushed_and_atexit_run(argv, st
     assert done.returncode == status, done.stderr
     assert out in done.stdout and err in done.stderr
     assert done.stdout.rstrip().endswith("atexit ran") and "not reached" not in done.stdout
+
+
+@pytest.mark.parametrize("name, says", [
+    ("/data/out/.gains.json.lw7mnq6y.tmp", "cannot write in /data/out: Permission denied"),
+    ("/data/out/..rep.lock.json.81s5jev_.tmp", "cannot write in /data/out: Permission denied"),
+    ("/data/out/gains.json", "[Errno 13] Permission denied: '/data/out/gains.json'"),
+])
+def test_an_os_error_names_the_folder_not_a_staged_temporary(name, says):
+    from pipeline.cli import _os_error_text
+
+    assert _os_error_text(PermissionError(13, "Permission denied", name)) == says

@@ -281,6 +281,7 @@ def _one_line_refusal(capsys, argv, out_dir, needle):
     ("suffix", "writes .yaml or .yml"),
     ("node", "a node name is for --format ros2"),
     ("bad_node", "ROS 2 node name"),
+    ("into_results", "inside the results folder"),
 ])
 def test_export_refuses_bad_input(tuned, unfinished, tmp_path, capsys, case, needle):
     _, folder, _, _ = tuned
@@ -300,8 +301,14 @@ def test_export_refuses_bad_input(tuned, unfinished, tmp_path, capsys, case, nee
         fmt, extra, out = "json", ["--node", "tracker"], tmp_path / "p.json"
     elif case == "bad_node":
         extra = ["--node", "9 lives"]
+    elif case == "into_results":  # its manifest.json (a link the tune owns) or any new file
+        results = tmp_path / "results" / "tiny"
+        shutil.copytree(folder, results, symlinks=True)
+        fmt, out = "json", results / "manifest.json"
     _one_line_refusal(capsys, ["export", "--results", str(results), "--format", fmt,
                                "--out", str(out), *extra], tmp_path, needle)
+    if case == "into_results":
+        assert out.is_symlink()
 
 
 def test_export_refuses_a_folder_a_tune_is_writing(tuned, tmp_path, capsys):

@@ -337,6 +337,18 @@ def test_bench_rejects_bad_repeats(tmp_path):
     assert not (tmp_path / "bench.parquet").exists()
 
 
+def test_bench_refuses_an_out_it_cannot_write_before_measuring(tmp_path, capsys, monkeypatch):
+    from pipeline import bench
+    from pipeline.cli import main
+
+    monkeypatch.setattr(bench, "_experiment", lambda *a: pytest.fail("it measured first"))
+    (tmp_path / "afile").write_text("x")
+    with pytest.raises(SystemExit) as exc:
+        main(["bench", "--quick", "--out", str(tmp_path / "afile")])
+    assert exc.value.code == 2 and "a file, not a folder" in capsys.readouterr().err
+    assert (tmp_path / "afile").read_text() == "x"
+
+
 def test_cold_and_cached_compiles_agree(tmp_path):
     """A process that compiles the fast kernel and one that loads it from Numba's cache give
     bit-identical results (FMA contraction once broke this: the first `make tune` on a fresh

@@ -245,6 +245,15 @@ def test_a_path_file_is_read_relative_to_the_experiment(tmp_path):
     assert exp.scenarios[0].q0 == pytest.approx((start[R_X], start[R_Y], start[R_TH]))
 
 
+def test_a_path_file_saved_with_a_byte_order_mark_reads_as_without(tmp_path):
+    """Spreadsheets write "CSV UTF-8" with a BOM before the header."""
+    csv = "x,y\n" + "\n".join(f"{x},{y}" for x, y in ROOM) + "\n"
+    plain = load_experiment(_write(tmp_path, csv, extra="v_max = 0.22\n"))
+    (tmp_path / "p.csv").write_bytes(b"\xef\xbb\xbf" + csv.encode())
+    bom = load_experiment(tmp_path / "e.toml")
+    assert bom.to_dict() == plain.to_dict() and bom.config_hash() == plain.config_hash()
+
+
 def test_the_turtlebot_experiment_loads_and_its_path_keeps_the_datasheet_limits():
     exp = load_experiment("experiments/turtlebot3_burger.toml")
     sc = exp.scenarios[0]

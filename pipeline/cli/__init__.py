@@ -117,6 +117,18 @@ def _one_line_warning(command: str):
     return show
 
 
+def _os_error_text(exc: BaseException) -> str:
+    """The error's line for the user. An OSError on a file the command stages beside its
+    output (``.NAME.XXXX.tmp``, written and then renamed into place) names the folder it could
+    not write in, not that temporary name, which the user never gave."""
+    name = getattr(exc, "filename", None)
+    if isinstance(exc, OSError) and isinstance(name, str):
+        base = os.path.basename(name)
+        if base.startswith(".") and (".tmp" in base or ".lock" in base):
+            return f"cannot write in {os.path.dirname(name) or '.'}: {exc.strerror or exc}"
+    return str(exc)
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(argv=argv)
@@ -127,7 +139,7 @@ def main(argv=None) -> int:
             return int(args._run(args) or 0)
     except (UserError, OSError) as exc:
         # OSError: a missing file, a full disk, no permission, a directory where a file goes
-        args._parser.exit(2, f"twmr {args.command}: error: {exc}\n")
+        args._parser.exit(2, f"twmr {args.command}: error: {_os_error_text(exc)}\n")
     except KeyboardInterrupt:
         print(f"twmr {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -42,6 +42,8 @@ examples:
 
 from __future__ import annotations
 
+import math
+
 from ..backends import BACKENDS
 from ..errors import UserError
 from ..study.algorithms import SINGLE_OBJECTIVE
@@ -122,6 +124,8 @@ def run(args) -> int:
     from ..study.algorithms.driver import budget
     from .overrides import with_flags
 
+    if args.target is not None and not math.isfinite(args.target):
+        raise UserError(f"--target {args.target}: give a finite objective")
     exp = load_experiment(args.config)
     flags = {}
     if args.seeds is not None:

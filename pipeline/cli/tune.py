@@ -59,14 +59,16 @@ import sys
 
 from ..backends import BACKENDS, check_execution
 from ..study.algorithms import ALGORITHMS
+from .compare_tuners import parse_seeds
 
 
 def add_arguments(p):
     p.add_argument("--config", required=True, help="experiment TOML file (see experiments/)")
     p.add_argument("--out", default="results",
                    help="results root; tables go to OUT/<experiment>/ (default: results)")
-    p.add_argument("--seeds", nargs="+", type=int, metavar="SEED",
-                   help="override the experiment's seeds")
+    p.add_argument("--seeds", nargs="+", metavar="SEED",
+                   help="override the experiment's seeds: integers and ranges A..B, e.g. "
+                        "1..10, 1 2 3 or 1..5,11")
     p.add_argument("--controllers", nargs="+", metavar="NAME",
                    help="override the experiment's controllers (afsmc, smc, kanayama)")
     p.add_argument("--algorithm", default=None, choices=tuple(ALGORITHMS),
@@ -101,6 +103,7 @@ def run(args) -> int:
 
     # the errors found without NumPy or Numba come back before they are imported
     check_execution(args.n_jobs, args.backend, args.scheduler)
+    seeds = None if args.seeds is None else parse_seeds(args.seeds)
     precheck(args.config)
 
     from ..config import load_experiment
@@ -109,8 +112,8 @@ def run(args) -> int:
 
     exp = load_experiment(args.config)
     flags = {}
-    if args.seeds is not None:
-        flags["--seeds"] = ("seeds", args.seeds)
+    if seeds is not None:
+        flags["--seeds"] = ("seeds", seeds)
     if args.controllers is not None:
         flags["--controllers"] = ("controllers", args.controllers)
     if args.algorithm is not None:

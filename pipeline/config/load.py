@@ -52,7 +52,7 @@ def _read_path_file(sc: dict, base: Path, key: str) -> dict:
         raise ConfigError(f"{key}: give either file or {data_key}, not both")
     f = Path(name) if Path(name).is_absolute() else base / name
     try:
-        text = f.read_text(encoding="utf-8")
+        text = f.read_text(encoding="utf-8-sig")
     except FileNotFoundError:
         raise ConfigError(f"{key}.file: no such file {f}") from None
     except (OSError, UnicodeDecodeError) as exc:
