@@ -280,7 +280,8 @@ def check_tune_folder(out_dir: Path, exp, resume: bool, force: bool) -> None:
                 + (f", which differs in: {', '.join(diff)}" if diff else "") + ") would "
                 "replace them: give another --out, or --force to replace them")
         if not resume:  # tuning from the start commits each new run over the set: a stop
-            done = pd.read_parquet(out_dir / "runs.parquet", columns=["finished"]).finished
+            runs = pd.read_parquet(out_dir / "runs.parquet")
+            done = runs["finished"] if "finished" in runs else pd.Series([True] * len(runs))
             raise UserError(  # half-way would leave fewer runs than the folder holds now
                 f"{out_dir} already holds this configuration's results ({int(done.sum())} of "
                 f"{len(done)} runs finished): --resume continues them (it does nothing when "
