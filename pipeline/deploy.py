@@ -29,7 +29,7 @@ import pandas as pd
 from twmr_core.metrics import sat_share
 
 from .config import Experiment
-from .robustness import OUT_FILE, condition_label, load_picks, load_runs
+from .robustness import OUT_FILE, condition_label, load_picks, load_runs, stale_reason
 from .study import selection
 from .tableset import read_tables
 
@@ -163,7 +163,9 @@ def judge_folder(folder: str | Path, exp: Experiment | None = None) -> tuple:
     chosen = (dict(zip(runs.controller[runs.chosen], runs.run_id[runs.chosen], strict=True))
               if "chosen" in runs.columns
               else selection.chosen_run_ids(exp, runs, load_picks(folder)))
-    rob = pd.read_parquet(folder / OUT_FILE) if (folder / OUT_FILE).exists() else None
+    # a table of gains the runs no longer hold judges nothing: its criteria are 'not measured'
+    current = (folder / OUT_FILE).exists() and stale_reason(folder / OUT_FILE) is None
+    rob = pd.read_parquet(folder / OUT_FILE) if current else None
     val = (read_tables(folder, ("validation",))["validation"]
            if (folder / "validation.parquet").exists() else None)
     verdict = judge(exp, chosen, rob, val)

@@ -217,9 +217,10 @@ def tune_experiment(exp: Experiment, out: str | Path = "results", *, n_jobs: int
     resume : bool — continue from the checkpoints in ``out/<name>/checkpoints``
     stop_after : int, optional — stop each run after this generation
     progress : bool — show a tqdm bar per run (only when stderr is a terminal)
-    force : bool — replace tables in ``out/<name>/`` that another configuration wrote (by
-        default that is refused, so that e.g. a ``--seeds 1`` run cannot silently replace a
-        five-seed batch)
+    force : bool — tune from the start over the tables in ``out/<name>/``, another
+        configuration's or this one's (by default both are refused, so that e.g. a
+        ``--seeds 1`` run cannot silently replace a five-seed batch, and a stopped re-tune
+        cannot leave fewer runs than the folder held; ``resume`` continues this one's)
     wait : bool — wait for another process that holds ``out/<name>/`` (see
         :mod:`pipeline.lock`) instead of failing at once
 

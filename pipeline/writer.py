@@ -119,6 +119,8 @@ def output_folder(path: str | os.PathLike, flag: str) -> Path:
 # with anything else in it is not a report, and replacing it would delete that.
 REPORT_ENTRIES = frozenset({"README.md", "headline.md", "figures", "tables", "data"})
 REPORT_HEADING = "# twmr report"
+# What a file browser or a notebook leaves in a folder it opened: not the user's work.
+OS_LITTER = frozenset({".DS_Store", "Thumbs.db", "desktop.ini", ".ipynb_checkpoints"})
 
 
 def _first_line(path: Path) -> str:
@@ -149,16 +151,18 @@ def replaced_folder(path: str | os.PathLike, flag: str, keep: Path,
     if Path.cwd().resolve().is_relative_to(path.resolve()):
         raise UserError(f"{flag} {path}: is the working folder or holds it; the report "
                         "replaces its folder as a whole: give a folder of its own")
-    others = sorted(p.name for p in path.iterdir() if p.name not in entries) \
+    held = sorted(p.name for p in path.iterdir() if p.name not in OS_LITTER) \
         if path.is_dir() else []
+    others = [n for n in held if n not in entries]
     readme = path / "README.md"
-    if not others and readme.is_file() and not _first_line(readme).startswith(REPORT_HEADING):
-        others = ["a README.md"]
-    if others:
-        shown = ", ".join(others[:3]) + (", ..." if len(others) > 3 else "")
-        raise UserError(f"{flag} {path}: holds {shown}, which is not a report; the report "
-                        "replaces its folder as a whole: give a new or empty folder, or an "
-                        "earlier report's")
+    # an earlier report always has its README.md: a folder without one is someone else's
+    report = readme.is_file() and _first_line(readme).startswith(REPORT_HEADING)
+    if others or (held and not report):
+        shown = others or held
+        what = ", ".join(shown[:3]) + (", ..." if len(shown) > 3 else "")
+        raise UserError(f"{flag} {path}: holds {what} and is not a report (no README.md of "
+                        "one); the report replaces its folder as a whole: give a new or "
+                        "empty folder, or an earlier report's")
     return path
 
 
@@ -281,11 +285,12 @@ def check_tune_folder(out_dir: Path, exp, resume: bool, force: bool) -> None:
                 "replace them: give another --out, or --force to replace them")
         if not resume:  # tuning from the start commits each new run over the set: a stop
             runs = pd.read_parquet(out_dir / "runs.parquet")
-            done = runs["finished"] if "finished" in runs else pd.Series([True] * len(runs))
+            done = int(runs["finished"].sum()) if "finished" in runs else len(runs)
             raise UserError(  # half-way would leave fewer runs than the folder holds now
-                f"{out_dir} already holds this configuration's results ({int(done.sum())} of "
-                f"{len(done)} runs finished): --resume continues them (it does nothing when "
-                "every run is finished), --force tunes them again from the start")
+                f"{out_dir} already holds this configuration's results ({done} of "
+                f"{len(exp.controllers) * len(exp.seeds)} runs finished): --resume continues "
+                "them (it does nothing when every run is finished), --force tunes them again "
+                "from the start")
     ckpt = out_dir / "checkpoints"
     if resume and not (ckpt.is_dir() and any(ckpt.glob("*.pkl"))):
         print(f"twmr tune: --resume: no checkpoints in {ckpt}; starting every run afresh",

@@ -110,3 +110,21 @@ def test_an_os_error_names_the_folder_not_a_staged_temporary(name, says):
     from pipeline.cli import _os_error_text
 
     assert _os_error_text(PermissionError(13, "Permission denied", name)) == says
+
+
+def test_a_failed_rename_of_a_staged_temporary_names_its_destination():
+    from pipeline.cli import _os_error_text
+
+    exc = IsADirectoryError(21, "Is a directory", "/data/out/.g.json.ab12.tmp", None,
+                            "/data/out/g.json")  # as os.replace raises it
+    assert _os_error_text(exc) == "cannot write /data/out/g.json: Is a directory"
+
+
+@pytest.mark.parametrize("value", ["nan", "inf", "-inf"])
+def test_compare_tuners_refuses_a_target_that_is_not_finite(value, capsys):
+    from pipeline.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["compare-tuners", "--config", "experiments/thesis.toml", "--target", value])
+    assert exc.value.code == 2
+    assert "give a finite objective" in capsys.readouterr().err

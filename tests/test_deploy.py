@@ -145,3 +145,10 @@ def test_a_tiny_tune_gets_its_verdict_and_section(tmp_path, capsys):
     part = section_deploy(folder, tmp_path / "report")
     assert "The best deployable controller is kanayama" in part.text
     assert set(part.tables) == {"deploy_dep"}
+    # tuned again for longer: the same run, other gains; the old robustness table judges
+    # nothing (before, it judged the new gains by the old gains' draws)
+    again = experiment_from_dict(_cfg(DEPLOY, validation=SCEN[:1],
+                                      ga={"population": 4, "generations": 3}))
+    tune_experiment(again, tmp_path, progress=False, n_jobs=1, force=True)
+    _, verdict, first = judge_folder(folder)
+    assert verdict.value.isna().sum() == 6 and first is None  # only validation measured

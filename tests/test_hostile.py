@@ -571,7 +571,7 @@ def test_report_killed_at_random_times_leaves_the_old_or_the_new_report(tiny, tm
     rng = random.Random(9)
     for _ in range(2):
         shutil.rmtree(out / "tables")
-        (out / "README.md").write_text("old report\n")
+        (out / "README.md").write_text("# twmr report: an old one\n")
         killed = _killed_until_done(argv, rng, lo=1.0, hi=20.0)
         assert {p.name: p.read_bytes() for p in sorted((out / "tables").glob("*.csv"))} == ref
         assert "an old one" not in (out / "README.md").read_text()

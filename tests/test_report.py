@@ -480,7 +480,8 @@ def test_the_report_folder_is_readable_by_others(built):
 
 @pytest.mark.parametrize("holds", [{".git/HEAD": "ref\n", "main.py": "code\n"},
                                    {"README.md": "# my project\n"},
-                                   {"figures/a.png": "x", "notes.txt": "keep me\n"}])
+                                   {"figures/a.png": "x", "notes.txt": "keep me\n"},
+                                   {"data/field_log.csv": "precious\n"}])
 def test_a_report_never_replaces_a_folder_that_is_not_a_report(built, tmp_path, capsys, holds,
                                                                 monkeypatch):
     """The report replaces its --out as a whole: a folder of the user's own is refused, in one
@@ -544,3 +545,15 @@ def test_a_robustness_table_of_other_gains_is_left_out_and_named(tiny_robust_rep
     text = section_robustness(results, tmp_path / "b").text
     assert "### Experiment `tiny` (out of date)" in text and f"run {rid}" in text
     assert "twmr robustness --results" in text and "success" not in text.lower()
+
+
+def test_an_earlier_report_opened_in_a_file_browser_is_still_replaced(built, tmp_path):
+    """What Finder or Jupyter leaves in a folder is not the user's work."""
+    out = tmp_path / "r"
+    shutil.copytree(built / "report", out)
+    (out / ".DS_Store").write_text("x")
+    (out / ".ipynb_checkpoints").mkdir()
+    from pipeline.writer import replaced_folder
+
+    assert replaced_folder(out, "--out", built / "results") == out
+

@@ -433,3 +433,23 @@ def test_a_logged_tune_prints_every_tenth_of_its_generations(tiny_toml, tmp_path
     assert [line.split(" %")[0] for line in tenths] == [f"twmr tune: {p}" for p in
                                                         range(10, 100, 10)]
     assert err[0].startswith("twmr tune: 1 runs") and "finished" in err[-1]
+
+
+def test_tuning_again_over_this_configs_results_is_refused_and_keeps_them(tmp_path, capsys):
+    """Tuning from the start commits each new run over the set: a stop half-way would leave
+    fewer runs than the folder held. So it asks for --resume or --force, and counts the runs
+    still to finish against the configuration's."""
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(TINY)
+    assert _tune(cfg, tmp_path, "--stop-after", "0", "--n-jobs", "1") == 0
+    before = _stable(_read(tmp_path))
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exc:
+        _tune(cfg, tmp_path, "--n-jobs", "1")
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "already holds this configuration's results (0 of 4 runs finished)" in err
+    assert "--resume" in err and "--force" in err and len(err.strip().splitlines()) == 1
+    after = _stable(_read(tmp_path))
+    assert all(before[t].equals(after[t]) for t in before)
+    assert _tune(cfg, tmp_path, "--resume", "--n-jobs", "1", "--seeds", "1..2") == 0

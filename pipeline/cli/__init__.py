@@ -125,7 +125,10 @@ def _os_error_text(exc: BaseException) -> str:
     if isinstance(exc, OSError) and isinstance(name, str):
         base = os.path.basename(name)
         if base.startswith(".") and (".tmp" in base or ".lock" in base):
-            return f"cannot write in {os.path.dirname(name) or '.'}: {exc.strerror or exc}"
+            target = getattr(exc, "filename2", None)  # a rename's destination, when it was one
+            where = (target if isinstance(target, str)
+                     else f"in {os.path.dirname(name) or '.'}")
+            return f"cannot write {where}: {exc.strerror or exc}"
     return str(exc)
 
 
