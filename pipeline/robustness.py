@@ -542,12 +542,13 @@ def stale_reason(path: str | Path) -> str | None:
     gains = (meta.get("robustness") or {}).get("gains")
     if not gains:
         return None
-    for rid, g in gains.items():
-        if rid not in runs.index:
-            return f"it scored run {rid}, which the runs table no longer holds"
-        now = [float(runs.at[rid, n]) for n in GENE_NAMES[g["controller"]]]
-        if now != [float(x) for x in g["genes"]]:
-            return f"the gains of run {rid} changed since it was computed"
+    gone = [rid for rid in gains if rid not in runs.index]
+    if gone:
+        return f"it scored run {gone[0]}, which the runs table no longer holds"
+    now = _gains_meta(runs.loc[list(gains)].reset_index())  # as run_study recorded them
+    changed = [rid for rid in gains if now[rid] != gains[rid]]
+    if changed:
+        return f"the gains of run {changed[0]} changed since it was computed"
     for c, sub in runs.groupby("controller", sort=False) if "chosen" in runs else ():
         picked = sub.index[sub["chosen"].astype(bool)]
         if len(picked) and picked[0] not in gains:

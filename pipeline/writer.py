@@ -131,11 +131,10 @@ def _first_line(path: Path) -> str:
         return ""
 
 
-def replaced_folder(path: str | os.PathLike, flag: str, keep: Path,
-                    entries: frozenset = REPORT_ENTRIES) -> Path:
+def replaced_folder(path: str | os.PathLike, flag: str, keep: Path) -> Path:
     """The folder a command replaces as a whole (a report), refused when replacing it would
-    delete ``keep`` (the results it reads), a table set, or anything but an earlier output of
-    the command (a folder holding only ``entries``), and when it is the working folder or one
+    delete ``keep`` (the results it reads), a table set, or anything but an earlier report (a
+    folder of :data:`REPORT_ENTRIES` with its README.md), and when it is the working folder or one
     above it (which a rename cannot move). Checked before any work, so that a refusal costs
     nothing.
 
@@ -153,7 +152,7 @@ def replaced_folder(path: str | os.PathLike, flag: str, keep: Path,
                         "replaces its folder as a whole: give a folder of its own")
     held = sorted(p.name for p in path.iterdir() if p.name not in OS_LITTER) \
         if path.is_dir() else []
-    others = [n for n in held if n not in entries]
+    others = [n for n in held if n not in REPORT_ENTRIES]
     readme = path / "README.md"
     # an earlier report always has its README.md: a folder without one is someone else's
     report = readme.is_file() and _first_line(readme).startswith(REPORT_HEADING)
@@ -247,9 +246,9 @@ def clear_staging(folder: str | os.PathLike) -> int:
 
 
 def check_tune_folder(out_dir: Path, exp, resume: bool, force: bool) -> None:
-    """Before any run (under the folder's lock): refuse to replace another configuration's
-    results, and on --resume say what will happen to a damaged table set or a missing
-    checkpoint folder."""
+    """Before any run (under the folder's lock): refuse, without ``force``, to replace the
+    results already in ``out_dir``, another configuration's or (without ``resume``) this
+    one's, and say what will happen to a damaged table set or a missing checkpoint folder."""
     import sys
 
     import pandas as pd
