@@ -149,21 +149,24 @@ def test_no_module_over_600_lines():
     assert long == {}, f"split these modules (at most {MAX_LINES} lines each): {long}"
 
 
-# "issue 9", "issue #13", "(issue 13)", "issues 9 and 10", "issue-9", "issue9_pareto", "#13"
-# after a space or an opening bracket; a markdown anchor such as "(#7-robustness)" is not one
+# "issue N", "issue #N", "(issue N)", "issues N and M", "issue-N", "issueN_pareto", and "#N"
+# after a space or an opening bracket (N a number); a markdown anchor such as
+# "(#7-robustness)" is not one
 ISSUE_NUMBER = re.compile(r"\bissues?[\s_-]*#?\d+|(?:^|[\s(\[])#\d+\b(?!-)", re.IGNORECASE)
 
 
+# The examples hold "{n}" where the number goes, so that this file names no issue itself and
+# is checked like every other one.
 @pytest.mark.parametrize("text, found", [
-    ("the keys of issue 9", True), ("see issue #13.", True), ("(issue 13)", True),
-    ("Issue 12's cases", True), ("issue9_pareto.py", True), ("fixed in #21", True),
-    ("issues 9 and 10", True), ("the issue-9 keys", True),
+    ("the keys of issue {n}", True), ("see issue #{n}.", True), ("(issue {n})", True),
+    ("Issue {n}'s cases", True), ("issue{n}_pareto.py", True), ("fixed in #{n}", True),
+    ("issues {n} and {m}", True), ("the issue-{n} keys", True),
     ("an issue with the bounds", False), ("issues of the fit", False),
     ("[7 robustness](#7-robustness)", False), ("color = '#1f77b4'", False),
-    ("# 9 scenarios", False),
+    ("# {n} scenarios", False),
 ])
 def test_the_issue_number_pattern(text, found):
-    assert bool(ISSUE_NUMBER.search(text)) is found
+    assert bool(ISSUE_NUMBER.search(text.format(n=13, m=9))) is found
 
 
 def test_no_issue_numbers_in_code_or_tests():
@@ -172,7 +175,7 @@ def test_no_issue_numbers_in_code_or_tests():
     files += [ROOT / "Makefile", ROOT / "pyproject.toml"]
     hits = [f"{p.relative_to(ROOT)}:{i}: {line.strip()}"
             for p in files for i, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1)
-            if ISSUE_NUMBER.search(line) and p != Path(__file__)]
+            if ISSUE_NUMBER.search(line)]
     assert hits == []
 
 
